@@ -1,0 +1,5 @@
+"""Object sets: seeded procedural generators, splits, folders of meshes and convex decompositions."""
+
+from gpp.objects.model import ObjectModel
+
+__all__ = ["ObjectModel"]
