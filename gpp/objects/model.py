@@ -21,12 +21,16 @@ class ObjectModel:
     category: generator category ("mug", ...) or "custom" for meshes loaded from a folder.
     mesh: watertight triangle mesh, model frame [m].
     source: the file it was loaded from, or None for generated meshes.
+    convex_parts: convex pieces whose union approximates the mesh, model frame [m], for MJX collision.
+        Generators built from convex primitives fill it directly; otherwise None and
+        `gpp.objects.decompose` computes (and caches) a convex decomposition.
     """
 
     name: str
     category: str
     mesh: trimesh.Trimesh
     source: str | None = None
+    convex_parts: tuple[trimesh.Trimesh, ...] | None = None
 
     def __post_init__(self) -> None:
         if len(self.mesh.faces) == 0:
