@@ -1,0 +1,453 @@
+"""Search over the regrasp graph (Section V of the paper): a true A* with a consistent heuristic.
+
+Host NumPy / plain Python. The graph's rows are grasps and its columns placements
+[start, temporary..., goals...]; a plan is a sequence of cells (grasp, column) alternating pick and place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import heapq
+import itertools
+from collections.abc import Iterable
+from typing import Literal, NamedTuple
+
+import numpy as np
+
+from gpp.errors import GppError
+
+MAX_DEPTH = 6  # picks + places, two regrasps at most; reference code
+NO_GRASP = -1  # grasp index of the start state (gripper empty, nothing grasped yet)
+
+Heuristic = Literal["relaxed", "steps", "zero"]
+HEURISTICS: tuple[str, ...] = ("relaxed", "steps", "zero")
+
+Cell = tuple[int, int]  # (grasp row, placement column)
+# A motion segment between two consecutive plan steps, each a cell; the segment into the first pick starts
+# at START_CELL (the arm's current configuration).
+Segment = tuple[Cell, Cell]
+START_CELL: Cell = (NO_GRASP, 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class RegraspGraph:
+    """The regrasp graph with its additive costs (the reference code's cell semantics).
+
+    feasible: (G, C) bool; columns are [start (0), temporary (1..T), goals (T+1..T+K)]. An entry is True iff
+        the grasp has a collision-free IK solution at that placement. Padded rows/columns are simply False.
+    grasp_cost: (G,) float >= 0, the grasp term added on every move that uses the grasp (pick and place),
+        i.e. 0.5 * w2 * -log g in Eq. 6 (each grasp enters twice, hence the presets' 0.5 factors).
+    place_cost: (C,) float >= 0, the placement term added on every move at that column (place and pick), i.e.
+        0.5 * w3 * -log p for temporary places; 0 for the start and the goals in Eq. 6.
+    goal_cost: (K,) finite float, w4 * c of each goal, added once when the plan ends there.
+    step_cost: w1 >= 0, added per pick and per place.
+    n_temporary: T.
+
+    Move costs: pick g at column c = step + grasp_cost[g] + place_cost[c]; place g at column c = step +
+    grasp_cost[g] + place_cost[c] (+ goal_cost[k] if c is goal k). A two-step plan therefore costs
+    2 step + 2 grasp_cost + goal_cost, and the sum over a plan equals Eq. 6.
+    """
+
+    feasible: np.ndarray
+    grasp_cost: np.ndarray
+    place_cost: np.ndarray
+    goal_cost: np.ndarray
+    step_cost: float
+    n_temporary: int
+
+    def __post_init__(self) -> None:
+        feasible = np.asarray(self.feasible, dtype=bool)
+        if feasible.ndim != 2:
+            raise GppError(f"feasible must be (G, C), got shape {feasible.shape}")
+        n_grasps, n_columns = feasible.shape
+        n_goals = n_columns - 1 - self.n_temporary
+        grasp_cost = np.asarray(self.grasp_cost, dtype=np.float64).reshape(-1)
+        place_cost = np.asarray(self.place_cost, dtype=np.float64).reshape(-1)
+        goal_cost = np.asarray(self.goal_cost, dtype=np.float64).reshape(-1)
+        if self.n_temporary < 0 or n_goals < 1:
+            raise GppError(f"{n_columns} columns cannot hold start + {self.n_temporary} temporary + >=1 goal")
+        shapes = (grasp_cost.shape, place_cost.shape, goal_cost.shape)
+        if shapes != ((n_grasps,), (n_columns,), (n_goals,)):
+            raise GppError(
+                f"cost shapes {grasp_cost.shape}, {place_cost.shape}, {goal_cost.shape} do not match "
+                f"G={n_grasps}, C={n_columns}, K={n_goals}"
+            )
+        for name, values in (("grasp_cost", grasp_cost), ("place_cost", place_cost)):
+            if not np.all(np.isfinite(values)) or np.any(values < 0):
+                raise GppError(f"{name} must be finite and >= 0 (negated log-probabilities)")
+        if not np.all(np.isfinite(goal_cost)) or not np.isfinite(self.step_cost) or self.step_cost < 0:
+            raise GppError("goal_cost must be finite and step_cost finite and >= 0")
+        object.__setattr__(self, "feasible", feasible)
+        object.__setattr__(self, "grasp_cost", grasp_cost)
+        object.__setattr__(self, "place_cost", place_cost)
+        object.__setattr__(self, "goal_cost", goal_cost)
+        object.__setattr__(self, "step_cost", float(self.step_cost))
+
+    @property
+    def n_grasps(self) -> int:
+        return int(self.feasible.shape[0])
+
+    @property
+    def n_columns(self) -> int:
+        return int(self.feasible.shape[1])
+
+    @property
+    def n_goals(self) -> int:
+        return self.n_columns - 1 - self.n_temporary
+
+    def is_temporary(self, column: int) -> bool:
+        return 1 <= column <= self.n_temporary
+
+    def is_goal(self, column: int) -> bool:
+        return column > self.n_temporary
+
+    def terminal_cost(self, column: int) -> float:
+        """goal_cost of a goal column, 0 otherwise."""
+        return float(self.goal_cost[column - 1 - self.n_temporary]) if self.is_goal(column) else 0.0
+
+    def move_cost(self, grasp: int, column: int) -> float:
+        """Cost of one pick or place with `grasp` at `column` (goal term included for goal columns)."""
+        return self.step_cost + self.grasp_cost[grasp] + self.place_cost[column] + self.terminal_cost(column)
+
+    def lower_bound(self) -> float:
+        """DESIGN.md's early-stop bound: 2 step + 2 min grasp cost + min goal term.
+
+        The minimum is over grasps that are feasible somewhere (padding rows excluded); no plan can cost less.
+        """
+        used = self.feasible.any(axis=1)
+        min_grasp = float(self.grasp_cost[used].min()) if used.any() else 0.0
+        goal_terms = self.place_cost[1 + self.n_temporary :] + self.goal_cost
+        return 2.0 * self.step_cost + 2.0 * min_grasp + float(goal_terms.min())
+
+
+class State(NamedTuple):
+    """A search state: the last plan step's cell and the number of steps so far.
+
+    depth even: the gripper is empty and the object rests at `column`, placed there with `grasp`
+    (NO_GRASP at the start). depth odd: the object is held with `grasp`, picked from `column`.
+    """
+
+    depth: int
+    grasp: int
+    column: int
+
+    @property
+    def cell(self) -> Cell:
+        return (self.grasp, self.column)
+
+
+START_STATE = State(0, NO_GRASP, 0)
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchResult:
+    """Outcome of one search.
+
+    found: a plan exists. cells: the plan's steps as (grasp, column), odd positions picks, even places
+    (1-based), i.e. cells[0] is the first pick. cost: its total cost (inf when not found). expanded: states
+    expanded (popped and not stale). generated: states pushed.
+    """
+
+    found: bool
+    cells: tuple[Cell, ...]
+    cost: float
+    expanded: int
+    generated: int
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.cells)
+
+
+def successors(
+    graph: RegraspGraph,
+    state: State,
+    forbidden: frozenset[Segment] | set[Segment] = frozenset(),
+    max_depth: int = MAX_DEPTH,
+) -> list[tuple[State, float]]:
+    """All (next state, move cost) pairs of `state`, in index order (plain Python; the reference semantics).
+
+    Rules: from an empty gripper at the start or a temporary place, pick with a grasp feasible there (at a
+    temporary place a different grasp than the one that placed it: a regrasp); while holding, place at a
+    temporary place other than the one picked from, or at a goal, where the grasp is feasible; a goal ends
+    the plan; depth <= max_depth, and a temporary place needs room for another pick and place.
+    """
+    out: list[tuple[State, float]] = []
+    if state.depth % 2 == 0:
+        if graph.is_goal(state.column) or state.depth + 2 > max_depth:
+            return out
+        for grasp in np.flatnonzero(graph.feasible[:, state.column]).tolist():
+            if grasp == state.grasp or (state.cell, (grasp, state.column)) in forbidden:
+                continue
+            out.append((State(state.depth + 1, grasp, state.column), graph.move_cost(grasp, state.column)))
+        return out
+    allow_temporary = state.depth + 1 + 2 <= max_depth
+    for column in np.flatnonzero(graph.feasible[state.grasp]).tolist():
+        if column == 0 or column == state.column:
+            continue
+        if graph.is_temporary(column) and not allow_temporary:
+            continue
+        if (state.cell, (state.grasp, column)) in forbidden:
+            continue
+        out.append((State(state.depth + 1, state.grasp, column), graph.move_cost(state.grasp, column)))
+    return out
+
+
+def is_goal_state(graph: RegraspGraph, state: State) -> bool:
+    return state.depth > 0 and state.depth % 2 == 0 and graph.is_goal(state.column)
+
+
+# ------------------------------------------------------------------------------------------- heuristics
+
+
+@dataclasses.dataclass(frozen=True)
+class HeuristicTable:
+    """Cost-to-go lower bounds, indexed by depth.
+
+    holding[d]: (G,) for odd d, the bound for holding each grasp; empty[d]: (C,) for even d, the bound for an
+    empty gripper with the object at each column (0 at goals).
+    """
+
+    holding: dict[int, np.ndarray]
+    empty: dict[int, np.ndarray]
+
+    def __call__(self, state: State) -> float:
+        if state.depth % 2:
+            return float(self.holding[state.depth][state.grasp])
+        return float(self.empty[state.depth][state.column])
+
+
+def heuristic_table(
+    graph: RegraspGraph, kind: Heuristic = "relaxed", max_depth: int = MAX_DEPTH
+) -> HeuristicTable:
+    """Consistent, admissible heuristics for the regrasp search.
+
+    "relaxed": the exact cost-to-go in an abstraction that forgets where a held object came from and which
+        grasp placed it (so the no-immediate-undo rules and forbidden motion segments are dropped). Every real
+        edge maps to an abstract edge of equal cost, hence h(s) <= c(s, s') + h(s') and h(goal) = 0.
+        Computed by a backward pass over the <= 6 depth layers, O(G * C) NumPy per layer.
+    "steps": the remaining-steps bound of the brief: holding g -> step + grasp_cost[g] + min goal term;
+        empty at a non-goal column c -> 2 step + 2 min grasp cost + place_cost[c] + min goal term.
+    "zero": h = 0 (uniform-cost search).
+    """
+    if kind not in HEURISTICS:
+        raise GppError(f"unknown heuristic {kind!r}; valid heuristics: {', '.join(HEURISTICS)}")
+    n_grasps, n_columns = graph.feasible.shape
+    goal_columns = np.arange(1 + graph.n_temporary, n_columns)
+    goal_terms = graph.place_cost[goal_columns] + graph.goal_cost
+    holding: dict[int, np.ndarray] = {}
+    empty: dict[int, np.ndarray] = {}
+    top = max_depth if max_depth % 2 == 0 else max_depth - 1
+    if kind == "zero":
+        for depth in range(0, top + 1):
+            if depth % 2:
+                holding[depth] = np.zeros(n_grasps)
+            else:
+                empty[depth] = np.zeros(n_columns)
+        return HeuristicTable(holding, empty)
+    if kind == "steps":
+        used = graph.feasible.any(axis=1)
+        min_grasp = float(graph.grasp_cost[used].min()) if used.any() else 0.0
+        min_goal = float(goal_terms.min())
+        hold = graph.step_cost + graph.grasp_cost + min_goal
+        rest = 2.0 * graph.step_cost + 2.0 * min_grasp + graph.place_cost + min_goal
+        rest[goal_columns] = 0.0
+        for depth in range(0, top + 1):
+            if depth % 2:
+                holding[depth] = hold
+            else:
+                empty[depth] = rest
+        return HeuristicTable(holding, empty)
+    # "relaxed": backward dynamic programming over depth layers.
+    inf = np.inf
+    move = graph.step_cost + graph.grasp_cost[:, None] + graph.place_cost[None, :]  # (G, C) pick/place cost
+    move = np.where(graph.feasible, move, inf)
+    temporary = np.zeros(n_columns, dtype=bool)
+    temporary[1 : 1 + graph.n_temporary] = True
+    # value of arriving (by a place) at each column, per arrival depth
+    for depth in range(top, -1, -1):
+        if depth % 2 == 0:
+            arrive = np.full(n_columns, inf)
+            arrive[goal_columns] = 0.0
+            if depth + 2 <= max_depth:
+                # empty at c: pick g' feasible at c, then holding at depth+1
+                pick = move + holding[depth + 1][:, None]
+                best = pick.min(axis=0) if n_grasps else np.full(n_columns, inf)
+                non_goal = np.ones(n_columns, dtype=bool)
+                non_goal[goal_columns] = False
+                arrive[non_goal] = best[non_goal]
+            empty[depth] = arrive
+        else:
+            target = np.full(n_columns, inf)
+            target[goal_columns] = graph.goal_cost + 0.0
+            if depth + 3 <= max_depth:
+                target[temporary] = empty[depth + 1][temporary]
+            value = move + target[None, :]
+            holding[depth] = value.min(axis=1) if n_columns else np.full(n_grasps, inf)
+    return HeuristicTable(holding, empty)
+
+
+# ------------------------------------------------------------------------------------------------ search
+
+
+def astar(
+    graph: RegraspGraph,
+    forbidden: Iterable[Segment] = (),
+    heuristic: Heuristic | HeuristicTable = "relaxed",
+    max_depth: int = MAX_DEPTH,
+) -> SearchResult:
+    """Optimal plan by A* (closed set, lazy deletion of stale heap entries).
+
+    forbidden: motion segments (cell -> next cell) known to have no motion plan; they are excluded.
+    heuristic: a name of `heuristic_table` or a precomputed table (reuse it when only `forbidden` changed).
+    Ties on f are broken toward deeper states, then insertion order, so results are deterministic.
+    """
+    forbidden = frozenset(forbidden)
+    if isinstance(heuristic, HeuristicTable):
+        table = heuristic
+    else:
+        table = heuristic_table(graph, heuristic, max_depth)
+    h0 = table(START_STATE)
+    counter = itertools.count()
+    best_g: dict[State, float] = {START_STATE: 0.0}
+    parent: dict[State, State] = {}
+    closed: set[State] = set()
+    heap: list[tuple[float, int, int, State]] = []
+    if np.isfinite(h0):
+        heap.append((h0, 0, next(counter), START_STATE))
+    expanded = 0
+    generated = 1
+    while heap:
+        _f, _neg_depth, _tie, state = heapq.heappop(heap)
+        if state in closed:
+            continue  # stale entry (lazy deletion)
+        g_state = best_g[state]
+        if is_goal_state(graph, state):
+            return SearchResult(True, _path(parent, state), g_state, expanded, generated)
+        closed.add(state)
+        expanded += 1
+        for nxt, cost in _successors_fast(graph, state, forbidden, max_depth):
+            if nxt in closed:
+                continue
+            g_next = g_state + cost
+            if g_next < best_g.get(nxt, np.inf):
+                h_next = table(nxt)
+                if not np.isfinite(h_next):
+                    continue
+                best_g[nxt] = g_next
+                parent[nxt] = state
+                heapq.heappush(heap, (g_next + h_next, -nxt.depth, next(counter), nxt))
+                generated += 1
+    return SearchResult(False, (), float("inf"), expanded, generated)
+
+
+def first_plan(
+    graph: RegraspGraph, forbidden: Iterable[Segment] = (), max_depth: int = MAX_DEPTH
+) -> SearchResult:
+    """The "none" cost: the first plan found by depth-first search in sample order.
+
+    Picks try grasps in row order; places try the goals first, then temporary places, each in column order
+    (so a grasp that reaches a goal directly gives a two-step plan, and a regrasp happens only when the first
+    feasible grasp cannot reach any goal, as a planner without a cost would behave). Visited states are not
+    revisited. cost is the plan's cost under the graph's costs.
+    """
+    forbidden = frozenset(forbidden)
+    visited: set[State] = set()
+    expanded = 0
+    generated = 1
+    stack: list[tuple[State, tuple[Cell, ...], float]] = [(START_STATE, (), 0.0)]
+    while stack:
+        state, cells, cost = stack.pop()
+        if is_goal_state(graph, state):
+            return SearchResult(True, cells, cost, expanded, generated)
+        if state in visited:
+            continue
+        visited.add(state)
+        expanded += 1
+        children = successors(graph, state, forbidden, max_depth)
+        if state.depth % 2:
+            children.sort(key=lambda sc: (not graph.is_goal(sc[0].column), sc[0].column))
+        for nxt, move in reversed(children):
+            if nxt not in visited:
+                stack.append((nxt, cells + (nxt.cell,), cost + move))
+                generated += 1
+    return SearchResult(False, (), float("inf"), expanded, generated)
+
+
+def exhaustive(
+    graph: RegraspGraph, forbidden: Iterable[Segment] = (), max_depth: int = MAX_DEPTH
+) -> SearchResult:
+    """Reference: enumerate every path of <= max_depth steps (no closed set, no heuristic); the cheapest wins.
+
+    Exponential; for tests on small graphs only. expanded counts the states visited.
+    """
+    forbidden = frozenset(forbidden)
+    best_cost = float("inf")
+    best_cells: tuple[Cell, ...] = ()
+    visited = 0
+
+    def walk(state: State, cells: tuple[Cell, ...], cost: float) -> None:
+        nonlocal best_cost, best_cells, visited
+        visited += 1
+        if is_goal_state(graph, state):
+            if cost < best_cost:
+                best_cost, best_cells = cost, cells
+            return
+        for nxt, move in successors(graph, state, forbidden, max_depth):
+            walk(nxt, cells + (nxt.cell,), cost + move)
+
+    walk(START_STATE, (), 0.0)
+    return SearchResult(np.isfinite(best_cost), best_cells, best_cost, visited, visited)
+
+
+def plan_cost(graph: RegraspGraph, cells: Iterable[Cell]) -> float:
+    """Cost of a plan given as its cells (validates nothing; for reporting and tests)."""
+    return float(sum(graph.move_cost(g, c) for g, c in cells))
+
+
+def plan_segments(cells: Iterable[Cell]) -> list[Segment]:
+    """The motion segments of a plan: START_CELL -> first pick, then between consecutive steps."""
+    cells = list(cells)
+    return list(zip([START_CELL, *cells[:-1]], cells, strict=True))
+
+
+def _path(parent: dict[State, State], state: State) -> tuple[Cell, ...]:
+    cells: list[Cell] = []
+    while state != START_STATE:
+        cells.append(state.cell)
+        state = parent[state]
+    return tuple(reversed(cells))
+
+
+def _successors_fast(
+    graph: RegraspGraph, state: State, forbidden: frozenset[Segment], max_depth: int
+) -> Iterable[tuple[State, float]]:
+    """`successors` with the move costs vectorised (same states, same order, same costs)."""
+    if state.depth % 2 == 0:
+        if graph.is_goal(state.column) or state.depth + 2 > max_depth:
+            return ()
+        grasps = np.flatnonzero(graph.feasible[:, state.column])
+        costs = graph.step_cost + graph.grasp_cost[grasps] + graph.place_cost[state.column]
+        out = []
+        for grasp, cost in zip(grasps.tolist(), costs.tolist(), strict=True):
+            if grasp == state.grasp:
+                continue
+            if forbidden and (state.cell, (grasp, state.column)) in forbidden:
+                continue
+            out.append((State(state.depth + 1, grasp, state.column), cost))
+        return out
+    columns = np.flatnonzero(graph.feasible[state.grasp])
+    allow_temporary = state.depth + 3 <= max_depth
+    keep = (columns != 0) & (columns != state.column)
+    if not allow_temporary:
+        keep &= columns > graph.n_temporary
+    columns = columns[keep]
+    costs = graph.step_cost + graph.grasp_cost[state.grasp] + graph.place_cost[columns]
+    goal_index = columns - 1 - graph.n_temporary
+    costs = costs + np.where(goal_index >= 0, graph.goal_cost[np.maximum(goal_index, 0)], 0.0)
+    out = []
+    for column, cost in zip(columns.tolist(), costs.tolist(), strict=True):
+        if forbidden and (state.cell, (state.grasp, column)) in forbidden:
+            continue
+        out.append((State(state.depth + 1, state.grasp, column), cost))
+    return out
