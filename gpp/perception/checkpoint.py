@@ -1,0 +1,179 @@
+"""Checkpoints of the perception networks: a directory with params.msgpack (flax msgpack, no pickle) and
+config.json (the frozen config, the network kind, training metadata), and the shipped-weight loaders."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx, serialization
+
+from gpp.errors import GppError
+from gpp.perception.completion import CompleterParams, CompletionConfig, complete, init_completer
+from gpp.perception.segmentation import SegmentationConfig, SegmenterParams, init_segmenter, segment
+
+FORMAT_VERSION = 1
+WEIGHTS_DIR = Path(__file__).resolve().parents[2] / "assets" / "weights"
+_KINDS: dict[str, tuple[type, Callable]] = {
+    "segmentation": (SegmentationConfig, init_segmenter),
+    "completion": (CompletionConfig, init_completer),
+}
+
+
+def _config_to_json(config: Any) -> dict:
+    return {
+        f.name: (list(v) if isinstance(v := getattr(config, f.name), tuple) else v)
+        for f in dataclasses.fields(config)
+    }
+
+
+def _config_from_json(cls: type, values: dict, source: Path) -> Any:
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(names))
+    if unknown:
+        raise GppError(f"{source}: unknown config fields {unknown}; valid fields: {', '.join(names)}")
+    kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items()}
+    return cls(**kwargs)
+
+
+def save_checkpoint(
+    path: str | Path,
+    params: SegmenterParams | CompleterParams,
+    metadata: dict | None = None,
+    dtype: str = "float16",
+) -> Path:
+    """Write params into directory path (created): params.msgpack with arrays cast to dtype (float16 halves
+    the shipped size; loading casts back to float32) and config.json. Returns the directory."""
+    kind = "segmentation" if isinstance(params, SegmenterParams) else "completion"
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    pure = jax.tree.map(lambda x: np.asarray(x, dtype=dtype), nnx.to_pure_dict(params.state))
+    (path / "params.msgpack").write_bytes(serialization.msgpack_serialize(pure))
+    document = {
+        "format_version": FORMAT_VERSION,
+        "kind": kind,
+        "config": _config_to_json(params.config),
+        "metadata": metadata or {},
+    }
+    (path / "config.json").write_text(json.dumps(document, indent=2) + "\n")
+    return path
+
+
+def read_config(path: str | Path) -> tuple[str, Any, dict]:
+    """(kind, config, metadata) of checkpoint directory path; GppError naming the file when malformed."""
+    config_file = Path(path) / "config.json"
+    if not config_file.is_file():
+        raise GppError(f"checkpoint config not found: {config_file}")
+    try:
+        document = json.loads(config_file.read_text())
+        kind = document["kind"]
+        cls, _ = _KINDS[kind]
+        config = _config_from_json(cls, document["config"], config_file)
+    except (json.JSONDecodeError, KeyError, TypeError) as error:
+        raise GppError(
+            f"malformed checkpoint config {config_file}: {error!r}; expected format_version, kind "
+            f"({', '.join(_KINDS)}), config, metadata"
+        ) from error
+    return kind, config, document.get("metadata", {})
+
+
+def load_checkpoint(
+    path: str | Path, expected_kind: str | None = None, config: Any = None
+) -> SegmenterParams | CompleterParams:
+    """Params from checkpoint directory path. config, if given, must equal the stored one (ignoring the
+    calibration fields); every array must match the shapes the config implies. Errors name the file."""
+    path = Path(path)
+    kind, stored, _ = read_config(path)
+    if expected_kind is not None and kind != expected_kind:
+        raise GppError(f"{path / 'config.json'} holds a {kind} network, expected {expected_kind}")
+    if config is not None:
+        calibration = {"temperature", "calibration_scale", "calibration_bias"}
+        a, b = _config_to_json(stored), _config_to_json(config)
+        diff = sorted(k for k in a if k not in calibration and a[k] != b.get(k))
+        if diff:
+            raise GppError(
+                f"{path / 'config.json'} does not match the requested config in "
+                + ", ".join(f"{k} (file {a[k]!r}, requested {b.get(k)!r})" for k in diff)
+            )
+    params_file = path / "params.msgpack"
+    if not params_file.is_file():
+        raise GppError(f"checkpoint params not found: {params_file}")
+    try:
+        restored = serialization.msgpack_restore(params_file.read_bytes())
+    except Exception as error:  # msgpack raises several unrelated types on corrupt data
+        raise GppError(f"cannot read checkpoint params {params_file}: {error!r}") from error
+    _, init = _KINDS[kind]
+    params = jax.eval_shape(lambda: init(stored))
+    expected = nnx.to_pure_dict(params.state)
+    flat_expected = dict(_flatten(expected))
+    flat_restored = dict(_flatten(restored))
+    if set(flat_expected) != set(flat_restored):
+        missing = sorted(set(flat_expected) - set(flat_restored))[:3]
+        extra = sorted(set(flat_restored) - set(flat_expected))[:3]
+        raise GppError(
+            f"{params_file} does not match {path / 'config.json'}: missing arrays {missing}, "
+            f"unexpected arrays {extra}"
+        )
+    for key, leaf in flat_expected.items():
+        if tuple(np.shape(flat_restored[key])) != tuple(leaf.shape):
+            raise GppError(
+                f"{params_file} does not match {path / 'config.json'}: array {key} has shape "
+                f"{np.shape(flat_restored[key])}, the config implies {tuple(leaf.shape)}"
+            )
+    arrays = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), restored)
+    state = params.state
+    nnx.replace_by_pure_dict(state, arrays)
+    return params.replace(state=state)
+
+
+def _flatten(tree: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    if isinstance(tree, dict):
+        out: list[tuple[str, Any]] = []
+        for key, value in tree.items():
+            out.extend(_flatten(value, f"{prefix}/{key}" if prefix else str(key)))
+        return out
+    return [(prefix, tree)]
+
+
+def default_weights(kind: str, task: str = "packing") -> Path:
+    """Shipped weights directory of kind for a task: assets/weights/<kind>/<task>, else .../<kind>/default."""
+    task_dir = WEIGHTS_DIR / kind / task
+    return task_dir if (task_dir / "config.json").is_file() else WEIGHTS_DIR / kind / "default"
+
+
+def load_segmenter(
+    path: str | Path | None = None, task: str = "packing", batched: bool = True
+) -> tuple[Callable[[jax.Array], Any], SegmenterParams]:
+    """Ready inference from a checkpoint (default: the shipped weights for task).
+
+    Returns (fn, params): fn(clouds (B, N, 3)) -> Segmentation with a leading batch axis (batched=True), or
+    fn(cloud (N, 3)) -> Segmentation (batched=False); jitted. The task's threshold is applied.
+    """
+    from gpp.perception.segmentation import TASK_THRESHOLD
+
+    params = load_checkpoint(path or default_weights("segmentation", task), "segmentation")
+    if path is None and task in TASK_THRESHOLD:
+        params = params.replace(config=dataclasses.replace(params.config, threshold=TASK_THRESHOLD[task]))
+    fn = jax.vmap(segment, in_axes=(None, 0)) if batched else segment
+    jitted = jax.jit(fn)
+    return (lambda clouds: jitted(params, clouds)), params
+
+
+def load_completer(
+    path: str | Path | None = None, task: str = "packing", batched: bool = True
+) -> tuple[Callable[[jax.Array], Any], CompleterParams]:
+    """Ready inference from a checkpoint (default: the shipped weights for task).
+
+    Returns (fn, params): fn(segments (B, n, 3)) -> Completion with a leading batch axis (batched=True), or
+    fn(segment (n, 3)) -> Completion (batched=False); jitted.
+    """
+    params = load_checkpoint(path or default_weights("completion", task), "completion")
+    fn = jax.vmap(complete, in_axes=(None, 0)) if batched else complete
+    jitted = jax.jit(fn)
+    return (lambda segments: jitted(params, segments)), params

@@ -1,0 +1,92 @@
+"""Point-cloud building blocks shared by the perception and success-prediction networks.
+
+`PCNEncoder` is the PCN encoder of DESIGN.md (shared MLP 128 -> 256, max pool, concat, 512 -> 1024, max pool);
+the SP networks reuse it. Every module here acts on ONE cloud `(N, C)`; batch with `jax.vmap`.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import nnx
+
+
+class SharedMLP(nnx.Module):
+    """Per-point MLP: Linear layers on the last axis, ReLU between (and after, unless `last_linear`)."""
+
+    def __init__(self, widths: tuple[int, ...], *, rngs: nnx.Rngs, last_linear: bool = False):
+        self.layers = nnx.List(
+            [nnx.Linear(a, b, rngs=rngs) for a, b in zip(widths[:-1], widths[1:], strict=True)]
+        )
+        self.last_linear = last_linear
+
+    def __call__(self, x: jax.Array) -> jax.Array:
+        """x: (..., widths[0]) -> (..., widths[-1])."""
+        for i, layer in enumerate(self.layers):
+            x = layer(x)
+            if i < len(self.layers) - 1 or not self.last_linear:
+                x = jax.nn.relu(x)
+        return x
+
+
+class PCNEncoder(nnx.Module):
+    """PCN encoder (Yuan et al. 2018, DESIGN.md "Completion"): a global feature of one cloud.
+
+    points: (N, in_features) -> (feature_dim,). Widths: first PointNet 128 -> 256, max pool, the pooled
+    feature concatenated to every point, second PointNet 512 -> 1024, max pool (reference code).
+    """
+
+    def __init__(
+        self,
+        in_features: int = 3,
+        widths1: tuple[int, int] = (128, 256),
+        widths2: tuple[int, int] = (512, 1024),
+        *,
+        rngs: nnx.Rngs,
+    ):
+        self.first = SharedMLP((in_features, widths1[0], widths1[1]), rngs=rngs, last_linear=True)
+        self.second = SharedMLP((2 * widths1[1], widths2[0], widths2[1]), rngs=rngs, last_linear=True)
+        self.feature_dim = widths2[1]
+
+    def __call__(self, points: jax.Array, mask: jax.Array | None = None) -> jax.Array:
+        """points: (N, in_features); mask: optional (N,) bool of valid points -> feature (feature_dim,)."""
+        local = self.first(points)
+        pooled = masked_max(local, mask)
+        joined = jnp.concatenate([local, jnp.broadcast_to(pooled, local.shape)], axis=-1)
+        return masked_max(self.second(joined), mask)
+
+
+def masked_max(x: jax.Array, mask: jax.Array | None) -> jax.Array:
+    """Max over the point axis of x: (N, C) -> (C,), ignoring rows where mask (N,) is False."""
+    if mask is None:
+        return jnp.max(x, axis=0)
+    return jnp.max(jnp.where(mask[:, None], x, -jnp.inf), axis=0)
+
+
+def knn_indices(points: jax.Array, k: int) -> jax.Array:
+    """Indices (N, k) of the k nearest points (the point itself included) of points: (N, D)."""
+    sq = jnp.sum(points * points, axis=-1)
+    dist2 = sq[:, None] + sq[None, :] - 2.0 * points @ points.T
+    _, idx = jax.lax.top_k(-dist2, k)
+    return idx
+
+
+class EdgeConv(nnx.Module):
+    """DGCNN edge convolution over a fixed neighbour graph: max_j h([x_i, x_j - x_i]).
+
+    features: (N, C), neighbours: (N, k) int -> (N, out).
+    """
+
+    def __init__(self, in_features: int, widths: tuple[int, ...], *, rngs: nnx.Rngs):
+        self.mlp = SharedMLP((2 * in_features, *widths), rngs=rngs)
+
+    def __call__(self, features: jax.Array, neighbours: jax.Array) -> jax.Array:
+        centre = features[:, None, :]
+        edges = jnp.concatenate(
+            [
+                jnp.broadcast_to(centre, (*neighbours.shape, features.shape[-1])),
+                features[neighbours] - centre,
+            ],
+            axis=-1,
+        )
+        return jnp.max(self.mlp(edges), axis=1)

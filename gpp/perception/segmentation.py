@@ -1,0 +1,205 @@
+"""Instance segmentation of a scene cloud into K object slots with per-point certainty (paper IV-A).
+
+BoNet-style interface: a scene cloud (N, 3) -> an (N, K) matrix of per-point probabilities over K object
+slots; label = argmax, U = row max, points with U below the task's threshold unlabeled. The network is a
+light DGCNN (two edge convolutions over the k-NN graph, a global max-pooled feature) with K object slots
+plus one background slot, trained through an exact optimal assignment between slots and ground-truth objects.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx, struct
+
+from gpp.errors import GppError, unknown_name
+from gpp.frames import TABLE_Z
+from gpp.perception.pointnet import EdgeConv, SharedMLP, knn_indices
+
+# Per-task number of slots and unlabeled threshold (DESIGN.md "Segmentation"; reference code).
+TASK_SLOTS = {"packing": 6, "canonical": 6, "bottles": 4, "blocks": 6}
+TASK_THRESHOLD = {"packing": 0.60, "canonical": 0.60, "bottles": 0.75, "blocks": 0.80}
+
+
+@dataclasses.dataclass(frozen=True)
+class SegmentationConfig:
+    """Architecture and inference settings of the segmentation network (stored as config.json)."""
+
+    num_slots: int = 6  # K: 6 packing/canonical, 4 bottles (reference code)
+    num_points: int = 2048  # points resampled from the scene cloud (reference code)
+    threshold: float = 0.60  # unlabeled below this row max: 0.60 packing/canonical, 0.75 bottles, 0.80 blocks
+    k_neighbours: int = 16  # k-NN graph of the edge convolutions
+    edge_widths: tuple[int, ...] = (64, 64)  # first edge convolution
+    edge2_width: int = 64  # second edge convolution
+    global_width: int = 512  # max-pooled scene feature
+    head_widths: tuple[int, ...] = (256, 128)  # per-point head before the K+1 logits
+    temperature: float = 1.0  # logit temperature, fitted on held-out data (calibration)
+    task: str = "packing"
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.num_slots <= 7:
+            raise GppError(
+                f"num_slots must be in 1..7 (exact assignment enumerates K! permutations), "
+                f"got {self.num_slots}"
+            )
+
+    @classmethod
+    def for_task(cls, task: str, **overrides) -> SegmentationConfig:
+        """The reference code's K and threshold for a task name."""
+        if task not in TASK_SLOTS:
+            raise unknown_name("task", task, list(TASK_SLOTS))
+        return cls(num_slots=TASK_SLOTS[task], threshold=TASK_THRESHOLD[task], task=task, **overrides)
+
+
+class SegmentationNet(nnx.Module):
+    """features of one cloud (N, 6) -> logits (N, K + 1); the last slot is background (table, box walls)."""
+
+    def __init__(self, config: SegmentationConfig, *, rngs: nnx.Rngs):
+        self.k_neighbours = config.k_neighbours
+        self.edge1 = EdgeConv(6, config.edge_widths, rngs=rngs)
+        self.edge2 = EdgeConv(config.edge_widths[-1], (config.edge2_width,), rngs=rngs)
+        local = config.edge_widths[-1] + config.edge2_width
+        self.to_global = SharedMLP((local, config.global_width), rngs=rngs)
+        self.head = SharedMLP(
+            (local + config.global_width, *config.head_widths, config.num_slots + 1),
+            rngs=rngs,
+            last_linear=True,
+        )
+
+    def __call__(self, features: jax.Array) -> jax.Array:
+        neighbours = knn_indices(features[:, 3:], min(self.k_neighbours, features.shape[0]))
+        e1 = self.edge1(features, neighbours)
+        e2 = self.edge2(e1, neighbours)
+        local = jnp.concatenate([e1, e2], axis=-1)
+        pooled = jnp.max(self.to_global(local), axis=0)
+        return self.head(
+            jnp.concatenate([local, jnp.broadcast_to(pooled, (local.shape[0], pooled.shape[0]))], axis=-1)
+        )
+
+
+@struct.dataclass
+class SegmenterParams:
+    """A split segmentation network: the array state (pytree) plus its static graph and config."""
+
+    state: nnx.State
+    graphdef: nnx.GraphDef = struct.field(pytree_node=False)
+    config: SegmentationConfig = struct.field(pytree_node=False)
+
+
+class Segmentation(struct.PyTreeNode):
+    """Result for one cloud of N points.
+
+    probs: (N, K) float32, P(point belongs to slot k); rows sum to 1 - P(background).
+    labels: (N,) int32, argmax slot, -1 where certainty < threshold (unlabeled).
+    certainty: (N,) float32, U = row max of probs.
+    """
+
+    probs: jax.Array
+    labels: jax.Array
+    certainty: jax.Array
+
+
+def init_segmenter(config: SegmentationConfig, seed: int = 0) -> SegmenterParams:
+    """Fresh network parameters for config."""
+    graphdef, state = nnx.split(SegmentationNet(config, rngs=nnx.Rngs(seed)))
+    return SegmenterParams(state=state, graphdef=graphdef, config=config)
+
+
+def scene_features(cloud: jax.Array) -> jax.Array:
+    """Network input of one scene cloud (N, 3) world frame [m] -> (N, 6).
+
+    Columns 0-2: min-max normalised xyz in [0, 1] per axis (DESIGN.md); columns 3-5: metric xyz in units of
+    0.1 m, x, y centred on the bounding box, z above the table (keeps the absolute scale and the k-NN metric).
+    """
+    lo, hi = jnp.min(cloud, axis=0), jnp.max(cloud, axis=0)
+    normalised = (cloud - lo) / jnp.maximum(hi - lo, 1e-6)
+    centre = jnp.array([0.5, 0.5, 0.0]) * (lo + hi) + jnp.array([0.0, 0.0, TABLE_Z])
+    return jnp.concatenate([normalised, (cloud - centre) / 0.1], axis=-1)
+
+
+def segment_logits(params: SegmenterParams, cloud: jax.Array) -> jax.Array:
+    """Raw logits (N, K + 1) of one cloud (N, 3) world frame [m], before the temperature."""
+    return nnx.merge(params.graphdef, params.state)(scene_features(cloud))
+
+
+def segment(params: SegmenterParams, cloud: jax.Array) -> Segmentation:
+    """Segment one scene cloud (N, 3) world frame [m] (N = config.num_points for the trained density).
+
+    Pure in params and cloud: `jax.vmap(segment, in_axes=(None, 0))` segments a batch of scenes.
+    """
+    logits = segment_logits(params, cloud) / params.config.temperature
+    probs = jax.nn.softmax(logits, axis=-1)[:, :-1]
+    certainty = jnp.max(probs, axis=-1)
+    labels = jnp.where(certainty >= params.config.threshold, jnp.argmax(probs, axis=-1), -1)
+    return Segmentation(probs=probs, labels=labels.astype(jnp.int32), certainty=certainty)
+
+
+def _permutations(num_slots: int) -> np.ndarray:
+    """All assignments (K!, K): row p gives, for ground-truth object g, its slot perms[p, g]."""
+    return np.array(list(itertools.permutations(range(num_slots))), dtype=np.int32)
+
+
+def assignment_loss(logits: jax.Array, gt_ids: jax.Array, dice_weight: float = 1.0) -> jax.Array:
+    """Loss of one scene under the optimal slot <-> object assignment (BoNet-style, exact).
+
+    logits: (N, K + 1) raw network output; gt_ids: (N,) int, ground-truth object index in 0..K-1 or -1 for
+    background. The assignment minimises, over all K! permutations, the summed per-object cost (mean
+    cross-entropy of the object's points under the slot + 1 - soft Dice); it is held fixed for the gradient.
+    Returns the mean point cross-entropy against the assigned targets + dice_weight * mean (1 - Dice) of the
+    present objects. Invariant to relabelling the ground-truth objects.
+    """
+    num_slots = logits.shape[-1] - 1
+    log_probs = jax.nn.log_softmax(logits, axis=-1)
+    probs = jnp.exp(log_probs[:, :num_slots])
+    onehot = (gt_ids[:, None] == jnp.arange(num_slots)[None, :]).astype(logits.dtype)  # (N, G)
+    counts = jnp.sum(onehot, axis=0)
+    present = counts > 0
+    ce = -(log_probs[:, :num_slots].T @ onehot) / jnp.maximum(counts, 1.0)  # (slot, object)
+    inter = probs.T @ onehot
+    dice = 2.0 * inter / (jnp.sum(probs, axis=0)[:, None] + counts[None, :] + 1e-6)
+    cost = jnp.where(present[None, :], ce + 1.0 - dice, 0.0)
+    perms = jnp.asarray(_permutations(num_slots))
+    totals = jnp.sum(cost[perms, jnp.arange(num_slots)[None, :]], axis=-1)
+    slot_of_object = jax.lax.stop_gradient(perms[jnp.argmin(totals)])
+    targets = jnp.where(gt_ids >= 0, slot_of_object[jnp.clip(gt_ids, 0)], num_slots)
+    point_ce = -jnp.take_along_axis(log_probs, targets[:, None], axis=-1)[:, 0]
+    matched_dice = dice[slot_of_object, jnp.arange(num_slots)]
+    dice_loss = jnp.sum(jnp.where(present, 1.0 - matched_dice, 0.0)) / jnp.maximum(jnp.sum(present), 1)
+    return jnp.mean(point_ce) + dice_weight * dice_loss
+
+
+def resample_indices(n: int, num_points: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices (num_points,) into n points: all points (in random order) padded by random repeats when
+    n < num_points, else a random subset without repetition."""
+    if n <= 0:
+        raise GppError("cannot resample an empty cloud")
+    if n >= num_points:
+        return rng.choice(n, num_points, replace=False)
+    return np.concatenate([rng.permutation(n), rng.integers(0, n, num_points - n)])
+
+
+def segment_cloud(
+    params: SegmenterParams, cloud: np.ndarray, seed: int = 0, segment_fn=None
+) -> dict[str, np.ndarray]:
+    """Host helper: segment a scene cloud of any size (n, 3) world frame [m].
+
+    Resamples to config.num_points, segments, and gives every original point the result of its nearest
+    resampled point. Returns numpy arrays probs (n, K), labels (n,), certainty (n,).
+    segment_fn: an already jitted `segment` (default: jax.jit(segment)).
+    """
+    from scipy.spatial import cKDTree
+
+    cloud = np.asarray(cloud, dtype=np.float32)
+    if cloud.ndim != 2 or cloud.shape[1] != 3:
+        raise GppError(f"scene cloud must have shape (n, 3), got {cloud.shape}")
+    idx = resample_indices(len(cloud), params.config.num_points, np.random.default_rng(seed))
+    out = (segment_fn or jax.jit(segment))(params, jnp.asarray(cloud[idx]))
+    _, nearest = cKDTree(cloud[idx]).query(cloud)
+    probs = np.asarray(out.probs)[nearest]
+    certainty = probs.max(axis=1)
+    labels = np.where(certainty >= params.config.threshold, probs.argmax(axis=1), -1).astype(np.int32)
+    return {"probs": probs, "labels": labels, "certainty": certainty}

@@ -1,0 +1,257 @@
+"""Training loops of the segmentation and completion networks (optax; jit applied to many steps at once).
+
+Datasets live on the device; every jitted call runs `steps_per_call` optimiser steps with `lax.scan`, drawing
+minibatches and augmentations (random yaw about the vertical, which gravity and the overhead camera leave
+nearly invariant) inside the scan, so the host only shows progress.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from flax import nnx, struct
+
+from gpp.perception.completion import (
+    CompleterParams,
+    CompletionConfig,
+    chamfer_distance,
+    complete_raw,
+    init_completer,
+    within_beta,
+)
+from gpp.perception.segmentation import (
+    SegmentationConfig,
+    SegmenterParams,
+    assignment_loss,
+    init_segmenter,
+    segment_logits,
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Optimiser schedule of one training stage."""
+
+    steps: int = 4000
+    batch_size: int = 32
+    steps_per_call: int = 100  # optimiser steps per jitted call (lax.scan)
+    learning_rate: float = 1e-3
+    warmup_steps: int = 100
+    weight_decay: float = 0.0
+    seed: int = 0
+
+
+@struct.dataclass
+class TrainState:
+    """Everything that changes during training: network state, optimiser state, PRNG key, step count."""
+
+    state: nnx.State
+    opt_state: optax.OptState
+    key: jax.Array
+    step: jax.Array
+
+
+def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
+    """Adam(W) with linear warm-up and cosine decay to 1 % of the peak rate, gradient clipping at norm 1."""
+    schedule = optax.warmup_cosine_decay_schedule(
+        0.0,
+        config.learning_rate,
+        min(config.warmup_steps, max(config.steps - 1, 1)),
+        max(config.steps, 2),
+        end_value=0.01 * config.learning_rate,
+    )
+    return optax.chain(
+        optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=config.weight_decay)
+    )
+
+
+def _frozen(
+    tx: optax.GradientTransformation, state: nnx.State, trainable: Callable[[tuple], bool]
+) -> optax.GradientTransformation:
+    """tx applied to the leaves whose path satisfies trainable; the others stay fixed."""
+    labels = jax.tree_util.tree_map_with_path(
+        lambda path, _: (
+            "train" if trainable(tuple(getattr(k, "key", getattr(k, "name", k)) for k in path)) else "freeze"
+        ),
+        state,
+    )
+    return optax.multi_transform({"train": tx, "freeze": optax.set_to_zero()}, labels)
+
+
+def random_yaw(points: jax.Array, centre: jax.Array, key: jax.Array) -> jax.Array:
+    """points (..., 3) rotated by a uniform random angle about the vertical axis through centre (3,)."""
+    angle = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    rotation = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], points.dtype)
+    return (points - centre) @ rotation.T + centre
+
+
+def _augment_scene(points: jax.Array, key: jax.Array) -> jax.Array:
+    k1, k2 = jax.random.split(key)
+    centre = jnp.concatenate([jnp.mean(points[:, :2], axis=0), jnp.zeros(1, points.dtype)])
+    return random_yaw(points, centre, k1) + 0.001 * jax.random.normal(k2, points.shape, points.dtype)
+
+
+def _augment_object(partial_cloud: jax.Array, gt: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+    centre = jnp.concatenate([jnp.mean(partial_cloud[:, :2], axis=0), jnp.zeros(1, partial_cloud.dtype)])
+    return random_yaw(partial_cloud, centre, key), random_yaw(gt, centre, key)
+
+
+def _fit(
+    train_state: TrainState,
+    loss_fn: Callable,
+    tx: optax.GradientTransformation,
+    arrays: tuple,
+    augment: Callable,
+    config: TrainConfig,
+    progress: str | None,
+) -> tuple[TrainState, list[float]]:
+    """Run config.steps optimiser steps of loss_fn(state, *batch) over the device arrays (leading axis =
+    sample), config.steps_per_call at a time. Returns the final state and the mean loss of every call."""
+    num_samples = arrays[0].shape[0]
+
+    @partial(jax.jit, static_argnums=2)
+    def run(ts: TrainState, data: tuple, length: int) -> tuple[TrainState, jax.Array]:
+        def one_step(ts: TrainState, _):
+            key, pick, aug = jax.random.split(ts.key, 3)
+            idx = jax.random.randint(pick, (config.batch_size,), 0, num_samples)
+            batch = augment(tuple(a[idx] for a in data), jax.random.split(aug, config.batch_size))
+            loss, grads = jax.value_and_grad(loss_fn)(ts.state, *batch)
+            updates, opt_state = tx.update(grads, ts.opt_state, ts.state)
+            return TrainState(optax.apply_updates(ts.state, updates), opt_state, key, ts.step + 1), loss
+
+        ts, losses = jax.lax.scan(one_step, ts, None, length=length)
+        return ts, jnp.mean(losses)
+
+    data = tuple(jnp.asarray(a) for a in arrays)
+    history: list[float] = []
+    calls = [config.steps_per_call] * (config.steps // config.steps_per_call)
+    if config.steps % config.steps_per_call:
+        calls.append(config.steps % config.steps_per_call)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} steps"),
+        TextColumn("loss {task.fields[loss]:.4f}"),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, disable=progress is None) as bar:
+        task = bar.add_task(progress or "", total=config.steps, loss=float("nan"))
+        for length in calls:
+            train_state, loss = run(train_state, data, length)
+            history.append(float(loss))
+            bar.update(task, advance=length, loss=history[-1])
+    return train_state, history
+
+
+def train_segmenter(
+    model_config: SegmentationConfig,
+    config: TrainConfig,
+    points: np.ndarray,
+    ids: np.ndarray,
+    init: SegmenterParams | None = None,
+    progress: str | None = "segmentation",
+) -> tuple[SegmenterParams, dict]:
+    """Train the segmentation network on scenes points (S, N, 3) world [m] with gt ids (S, N) int
+    (object index 0..K-1, -1 background). Returns the params and {"loss": per-call means, "seconds"}."""
+    params = init or init_segmenter(model_config, config.seed)
+    graphdef = params.graphdef
+
+    def loss_fn(state, batch_points, batch_ids):
+        p = SegmenterParams(state=state, graphdef=graphdef, config=model_config)
+        logits = jax.vmap(segment_logits, in_axes=(None, 0))(p, batch_points)
+        return jnp.mean(jax.vmap(assignment_loss)(logits, batch_ids))
+
+    def augment(batch, keys):
+        return jax.vmap(_augment_scene)(batch[0], keys), batch[1]
+
+    tx = make_optimizer(config)
+    ts = TrainState(
+        params.state, tx.init(params.state), jax.random.key(config.seed), jnp.zeros((), jnp.int32)
+    )
+    start = time.perf_counter()
+    ts, history = _fit(
+        ts, loss_fn, tx, (points.astype(np.float32), ids.astype(np.int32)), augment, config, progress
+    )
+    return params.replace(state=ts.state), {"loss": history, "seconds": time.perf_counter() - start}
+
+
+def _is_uncertainty(path: tuple) -> bool:
+    return "uncertainty" in path
+
+
+def train_completer(
+    model_config: CompletionConfig,
+    config: TrainConfig,
+    partial_clouds: np.ndarray,
+    gt_clouds: np.ndarray,
+    stage: str,
+    init: CompleterParams | None = None,
+    progress: str | None = "completion",
+) -> tuple[CompleterParams, dict]:
+    """One training stage of the completion network on partial clouds (S, n, 3) and ground-truth clouds
+    (S, G, 3), world [m].
+
+    stage "shape": encoder + decoder on the symmetric Chamfer distance, uncertainty head frozen.
+    stage "uncertainty": the uncertainty head on BCE against "nearest ground-truth point <= beta" for the
+    (fixed) predicted points, encoder and decoder frozen.
+    """
+    if stage not in ("shape", "uncertainty"):
+        raise ValueError(f"unknown stage {stage!r}; valid stages: shape, uncertainty")
+    params = init or init_completer(model_config, config.seed)
+    graphdef = params.graphdef
+
+    def loss_fn(state, batch_partial, batch_gt):
+        p = CompleterParams(state=state, graphdef=graphdef, config=model_config)
+        points, logits = jax.vmap(complete_raw, in_axes=(None, 0))(p, batch_partial)
+        if stage == "shape":
+            return jnp.mean(jax.vmap(chamfer_distance)(points, batch_gt))
+        labels = jax.vmap(within_beta, in_axes=(0, 0, None))(
+            jax.lax.stop_gradient(points), batch_gt, model_config.beta
+        )
+        return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, labels.astype(logits.dtype)))
+
+    def augment(batch, keys):
+        return jax.vmap(_augment_object)(batch[0], batch[1], keys)
+
+    trainable = _is_uncertainty if stage == "uncertainty" else (lambda path: not _is_uncertainty(path))
+    tx = _frozen(make_optimizer(config), params.state, trainable)
+    ts = TrainState(
+        params.state, tx.init(params.state), jax.random.key(config.seed), jnp.zeros((), jnp.int32)
+    )
+    start = time.perf_counter()
+    ts, history = _fit(
+        ts,
+        loss_fn,
+        tx,
+        (partial_clouds.astype(np.float32), gt_clouds.astype(np.float32)),
+        augment,
+        config,
+        progress and f"{progress} ({stage})",
+    )
+    return params.replace(state=ts.state), {"loss": history, "seconds": time.perf_counter() - start}
+
+
+def batched_apply(fn: Callable, params, inputs: np.ndarray, batch_size: int = 64) -> list:
+    """Apply jitted fn(params, batch) over inputs (S, ...) in fixed-size batches (the last one padded);
+    returns the host outputs per batch trimmed to S, as a list of pytrees of numpy arrays."""
+    outputs = []
+    total = inputs.shape[0]
+    for start in range(0, total, batch_size):
+        chunk = inputs[start : start + batch_size]
+        pad = batch_size - len(chunk)
+        if pad:
+            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], pad, axis=0)])
+        out = jax.tree.map(np.asarray, fn(params, jnp.asarray(chunk)))
+        outputs.append(jax.tree.map(lambda x, n=batch_size - pad: x[:n], out))
+    return outputs
