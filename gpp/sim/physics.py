@@ -1,0 +1,187 @@
+"""Batched rigid-body simulation with two interchangeable backends over the same MjModel.
+
+"mjx": MuJoCo-MJX, jit + vmap over scenes and lax.scan over steps (the fast path on a GPU).
+"mujoco": C MuJoCo through `mujoco.rollout` with one MjData per thread (the fast path on a CPU, where MJX is
+30-160x slower; DESIGN.md). "auto" picks mjx when JAX's default backend is a GPU, C MuJoCo otherwise.
+Both take and return plain float64 NumPy state, so callers never see which one ran.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import os
+from collections.abc import Callable, Sequence
+
+import mujoco
+import numpy as np
+
+from gpp.errors import unknown_name
+
+BACKENDS = ("auto", "mjx", "mujoco")
+
+
+@dataclasses.dataclass(frozen=True)
+class PhysicsConfig:
+    """Which simulator runs and how.
+
+    backend: "auto" (mjx on GPU, C MuJoCo on CPU), "mjx" or "mujoco".
+    n_threads: C MuJoCo threads (None: all CPU cores).
+    max_state_bytes: the C rollout records every step; longer runs are split into chunks of at most
+        this many bytes of recorded state.
+    """
+
+    backend: str = "auto"
+    n_threads: int | None = None
+    max_state_bytes: int = 200_000_000
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise unknown_name("backend", self.backend, BACKENDS)
+
+
+def resolve_backend(backend: str) -> str:
+    """'auto' -> 'mjx' when JAX runs on a GPU, else 'mujoco'; other names are checked and returned."""
+    if backend not in BACKENDS:
+        raise unknown_name("backend", backend, BACKENDS)
+    if backend != "auto":
+        return backend
+    import jax
+
+    return "mjx" if jax.default_backend() in ("gpu", "cuda", "rocm") else "mujoco"
+
+
+def cpu_threads() -> int:
+    """Cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def simulate(
+    model: mujoco.MjModel | Sequence[mujoco.MjModel],
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    n_steps: int,
+    config: PhysicsConfig = PhysicsConfig(),
+) -> tuple[np.ndarray, np.ndarray]:
+    """Step B scenes n_steps forward from (qpos, qvel) with zero controls.
+
+    model: one MjModel shared by all scenes, or (C MuJoCo only) one per scene with equal nq/nv.
+    qpos: (B, nq), qvel: (B, nv) float. Returns the final (qpos (B, nq), qvel (B, nv)) float64.
+    """
+    qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    qvel = np.atleast_2d(np.asarray(qvel, dtype=np.float64))
+    if qpos.shape[0] != qvel.shape[0]:
+        raise ValueError(f"qpos batch {qpos.shape[0]} != qvel batch {qvel.shape[0]}")
+    if n_steps <= 0:
+        return qpos.copy(), qvel.copy()
+    backend = resolve_backend(config.backend)
+    if backend == "mjx":
+        if not isinstance(model, mujoco.MjModel):
+            models = list(model)
+            if any(m is not models[0] for m in models):
+                raise ValueError("the mjx backend batches one shared model; group scenes by model first")
+            model = models[0]
+        return _simulate_mjx(model, qpos, qvel, int(n_steps))
+    return _simulate_mujoco(model, qpos, qvel, int(n_steps), config)
+
+
+# ----------------------------------------------------------------------------------------------- C MuJoCo
+
+_STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def _initial_states(models: Sequence[mujoco.MjModel], qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    states = []
+    data_cache: dict[int, mujoco.MjData] = {}
+    for index, model in enumerate(models):
+        data = data_cache.setdefault(id(model), mujoco.MjData(model))
+        mujoco.mj_resetData(model, data)
+        data.qpos[:] = qpos[index]
+        data.qvel[:] = qvel[index]
+        state = np.empty(mujoco.mj_stateSize(model, _STATE_SPEC))
+        mujoco.mj_getState(model, data, state, _STATE_SPEC)
+        states.append(state)
+    return np.stack(states)
+
+
+def _simulate_mujoco(
+    model: mujoco.MjModel | Sequence[mujoco.MjModel],
+    qpos: np.ndarray,
+    qvel: np.ndarray,
+    n_steps: int,
+    config: PhysicsConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    from mujoco import rollout
+
+    batch = qpos.shape[0]
+    models = [model] * batch if isinstance(model, mujoco.MjModel) else list(model)
+    if len(models) != batch:
+        raise ValueError(f"{len(models)} models for {batch} scenes")
+    nq, nv = models[0].nq, models[0].nv
+    n_threads = max(1, min(config.n_threads or cpu_threads(), batch))
+    datas = [mujoco.MjData(models[0]) for _ in range(n_threads)]
+    state = _initial_states(models, qpos, qvel)
+    nstate = state.shape[1]
+    chunk = max(1, min(n_steps, config.max_state_bytes // max(1, 8 * batch * nstate)))
+    done = 0
+    while done < n_steps:
+        steps = min(chunk, n_steps - done)
+        arg_model = models[0] if isinstance(model, mujoco.MjModel) else models
+        out, _ = rollout.rollout(arg_model, datas, state, nstep=steps, persistent_pool=n_threads > 1)
+        state = np.ascontiguousarray(out[:, -1, :])
+        done += steps
+    # FULLPHYSICS layout: time, qpos, qvel, ...
+    return state[:, 1 : 1 + nq].copy(), state[:, 1 + nq : 1 + nq + nv].copy()
+
+
+# ----------------------------------------------------------------------------------------------- MJX
+
+_MJX_CACHE: dict[int, tuple[mujoco.MjModel, object, dict[int, Callable]]] = {}
+
+
+def import_mjx():
+    """`mujoco.mjx`, imported with its "Failed to import warp" banner kept off stdout."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        from mujoco import mjx
+    return mjx
+
+
+def _mjx_rollout_fn(model: mujoco.MjModel, n_steps: int) -> tuple[object, Callable]:
+    """(mjx model, jitted fn(mx, qpos (B,nq), qvel (B,nv)) -> (qpos, qvel)), cached per model and n_steps."""
+    import jax
+
+    mjx = import_mjx()
+    entry = _MJX_CACHE.get(id(model))
+    if entry is None or entry[0] is not model:
+        if len(_MJX_CACHE) > 8:
+            _MJX_CACHE.clear()
+        entry = (model, mjx.put_model(model), {})
+        _MJX_CACHE[id(model)] = entry
+    _, mx, fns = entry
+    if n_steps not in fns:
+
+        def one_scene(mx, qpos, qvel):
+            data = mjx.make_data(mx).replace(qpos=qpos, qvel=qvel)
+
+            def body(data, _):
+                return mjx.step(mx, data), None
+
+            data, _ = jax.lax.scan(body, data, None, length=n_steps)
+            return data.qpos, data.qvel
+
+        fns[n_steps] = jax.jit(jax.vmap(one_scene, in_axes=(None, 0, 0)))
+    return mx, fns[n_steps]
+
+
+def _simulate_mjx(
+    model: mujoco.MjModel, qpos: np.ndarray, qvel: np.ndarray, n_steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    import jax.numpy as jnp
+
+    mx, fn = _mjx_rollout_fn(model, n_steps)
+    out_qpos, out_qvel = fn(mx, jnp.asarray(qpos, dtype=jnp.float32), jnp.asarray(qvel, dtype=jnp.float32))
+    return np.asarray(out_qpos, dtype=np.float64), np.asarray(out_qvel, dtype=np.float64)
