@@ -1,0 +1,319 @@
+"""Training and evaluation data of the perception networks: generators, sharded .npz files and loaders.
+
+One generated scene gives several samples: its objects are removed one at a time (as the reference code
+does), so the segmentation network sees 1..K objects; every visible object of every such view gives a
+completion sample (partial view from the sensor, full ground-truth cloud in the world frame). Shards are
+written atomically (temporary file + rename), so a stopped run resumes by skipping the shards that exist.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from gpp.errors import GppError, unknown_name
+from gpp.frames import TABLE_Z, WORKSPACE_X, WORKSPACE_Y
+
+SOURCES = ("sim", "synthetic")
+FORMAT_VERSION = 1
+# Camera of DESIGN.md (reference code), for the synthetic source only; the simulator source uses gpp.sensor.
+_IMAGE_SIZE, _FOCAL_PX, _PRINCIPAL_PX, _CAMERA_HEIGHT = 128, 220.0, 64.0, 0.70
+
+
+@dataclasses.dataclass(frozen=True)
+class DataConfig:
+    """What a dataset directory holds (stored as dataset.json; resuming requires the same config)."""
+
+    source: str = "sim"  # "sim": gpp.sim scenes + gpp.sensor clouds; "synthetic": trimesh primitives (tests)
+    split: str = "train"  # object split: train for training, test1 / test2 for evaluation
+    task: str = "packing"  # scene layout passed to gpp.sim.scenes.make_scenes
+    num_shards: int = 64
+    scenes_per_shard: int = 16
+    max_objects: int = 6  # objects per generated scene before removals (K of the task)
+    num_points: int = 2048  # scene cloud resampled for segmentation (reference code)
+    partial_points: int = 1024  # segment resampled for completion (reference code)
+    gt_points: int = 3072  # ground-truth cloud resampled (labels "within beta" need a dense reference)
+    min_segment_points: int = 40  # visible points below which an object gives no completion sample
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.source not in SOURCES:
+            raise unknown_name("data source", self.source, SOURCES)
+        if self.num_shards < 1 or self.scenes_per_shard < 1 or self.max_objects < 1:
+            raise GppError("num_shards, scenes_per_shard and max_objects must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneView:
+    """One sensed scene for the data generator.
+
+    points: (n, 3) world [m]; ids: (n,) object index into objects or -1 (fixture/background);
+    objects: per object (category, name, gt_world (G, 3) ground-truth surface points in the world frame [m]).
+    """
+
+    points: np.ndarray
+    ids: np.ndarray
+    objects: tuple[tuple[str, str, np.ndarray], ...]
+
+
+# ---------------------------------------------------------------------------------------------- sources
+
+
+def _synthetic_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[SceneView]]:
+    """Scenes of trimesh primitives resting on the table, sensed by a ray-cast copy of the camera model."""
+    import trimesh
+
+    while True:
+        count = int(rng.integers(1, config.max_objects + 1))
+        meshes, placed = [], []
+        for _ in range(count * 20):
+            if len(meshes) == count:
+                break
+            kind = ["box", "cylinder", "capsule"][int(rng.integers(3))]
+            size = rng.uniform(0.03, 0.09, 3)
+            if kind == "box":
+                mesh = trimesh.creation.box(extents=size)
+            elif kind == "cylinder":
+                mesh = trimesh.creation.cylinder(radius=size[0] / 2, height=size[2], sections=24)
+            else:
+                mesh = trimesh.creation.capsule(radius=size[0] / 3, height=size[2], count=[12, 12])
+                mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+            radius = 0.5 * float(np.linalg.norm(mesh.extents[:2]))
+            xy = rng.uniform([WORKSPACE_X[0], WORKSPACE_Y[0]], [WORKSPACE_X[1], WORKSPACE_Y[1]])
+            if any(np.linalg.norm(xy - q) < radius + r for q, r in placed):
+                continue
+            yaw = trimesh.transformations.rotation_matrix(rng.uniform(0, 2 * np.pi), [0, 0, 1])
+            mesh.apply_transform(yaw)
+            mesh.apply_translation([xy[0], xy[1], TABLE_Z - mesh.bounds[0, 2]])
+            meshes.append(mesh)
+            placed.append((xy, radius))
+        objects = tuple(
+            (
+                "primitive",
+                f"primitive_{i}",
+                np.asarray(m.sample(config.gt_points, seed=int(rng.integers(2**31))), np.float32),
+            )
+            for i, m in enumerate(meshes)
+        )
+        views = []
+        order = rng.permutation(len(meshes))
+        for keep in range(len(meshes), 0, -1):
+            present = np.sort(order[:keep])
+            points, ids = _raycast([meshes[i] for i in present])
+            views.append(SceneView(points, ids, tuple(objects[i] for i in present)))
+        yield views
+
+
+def _raycast(meshes: list) -> tuple[np.ndarray, np.ndarray]:
+    """Depth camera of DESIGN.md over the workspace centre: world points (n, 3) and object ids (n,)."""
+    import trimesh
+
+    scene = trimesh.util.concatenate(meshes)
+    owner = np.concatenate([np.full(len(m.faces), i) for i, m in enumerate(meshes)])
+    u, v = np.meshgrid(np.arange(_IMAGE_SIZE) + 0.5, np.arange(_IMAGE_SIZE) + 0.5)
+    directions = np.stack(
+        [(u.ravel() - _PRINCIPAL_PX) / _FOCAL_PX, (v.ravel() - _PRINCIPAL_PX) / _FOCAL_PX, -np.ones(u.size)],
+        axis=1,
+    )
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    eye = np.array([np.mean(WORKSPACE_X), np.mean(WORKSPACE_Y), TABLE_Z + _CAMERA_HEIGHT])
+    origins = np.broadcast_to(eye, directions.shape)
+    locations, _, faces = scene.ray.intersects_location(origins, directions, multiple_hits=False)
+    return locations.astype(np.float32), owner[faces].astype(np.int64)
+
+
+def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[SceneView]]:
+    """Simulated scenes (gpp.sim) sensed by gpp.sensor, objects removed one at a time in random order."""
+    from gpp.objects.sets import load_object_set
+    from gpp.sensor.camera import render_clouds
+    from gpp.sensor.ground_truth import ground_truth_cloud
+    from gpp.sim.scenes import make_scenes
+
+    objects = load_object_set(config.split)
+    gt_cache: dict[str, np.ndarray] = {}
+    while True:
+        scene = make_scenes(config.task, objects, 1, int(rng.integers(2**31)))[0]
+        order = rng.permutation(len(scene.objects))
+        subscenes = []
+        for keep in range(len(scene.objects), 0, -1):
+            present = np.sort(order[:keep])
+            subscenes.append(
+                (
+                    present,
+                    dataclasses.replace(
+                        scene,
+                        objects=[scene.objects[i] for i in present],
+                        world_from_obj=np.asarray(scene.world_from_obj)[present],
+                    ),
+                )
+            )
+        clouds = render_clouds([s for _, s in subscenes])
+        views = []
+        for (present, sub), cloud in zip(subscenes, clouds, strict=True):
+            described = []
+            for obj, pose in zip(sub.objects, np.asarray(sub.world_from_obj), strict=True):
+                if obj.name not in gt_cache:
+                    gt_cache[obj.name] = np.asarray(ground_truth_cloud(obj)[0], np.float64)
+                model_points = gt_cache[obj.name]
+                world = model_points @ pose[:3, :3].T + pose[:3, 3]
+                pick = rng.choice(len(world), config.gt_points, replace=len(world) < config.gt_points)
+                described.append((obj.category, obj.name, world[pick].astype(np.float32)))
+            views.append(
+                SceneView(
+                    np.asarray(cloud.points, np.float32), np.asarray(cloud.ids, np.int64), tuple(described)
+                )
+            )
+            del present
+        yield views
+
+
+_SOURCE_FNS: dict[str, Callable[[DataConfig, np.random.Generator], Iterator[list[SceneView]]]] = {
+    "sim": _sim_views,
+    "synthetic": _synthetic_views,
+}
+
+
+# ---------------------------------------------------------------------------------------------- shards
+
+
+def _resample(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
+    return (
+        rng.choice(n, m, replace=False)
+        if n >= m
+        else np.concatenate([rng.permutation(n), rng.integers(0, n, m - n)])
+    )
+
+
+def make_shard(config: DataConfig, index: int) -> dict[str, np.ndarray]:
+    """The arrays of shard index (deterministic from config.seed and index).
+
+    seg_points (S, num_points, 3) float32 world [m]; seg_ids (S, num_points) int8 (0..K-1, -1 background);
+    seg_num_objects (S,); comp_partial (C, partial_points, 3), comp_gt (C, gt_points, 3) float32 world [m];
+    comp_visible (C,) visible point count; comp_category, comp_name (C,) unicode.
+    """
+    rng = np.random.default_rng([config.seed, index, 7919])
+    views = _SOURCE_FNS[config.source](config, rng)
+    seg_points, seg_ids, seg_counts = [], [], []
+    partial, gt, visible, category, name = [], [], [], [], []
+    for _ in range(config.scenes_per_shard):
+        for view in next(views):
+            keep = view.ids >= -1
+            if keep.sum() == 0:
+                continue
+            idx = _resample(len(view.points), config.num_points, rng)
+            seg_points.append(view.points[idx])
+            seg_ids.append(view.ids[idx].astype(np.int8))
+            seg_counts.append(len(view.objects))
+            for i, (cat, obj_name, gt_world) in enumerate(view.objects):
+                mine = np.flatnonzero(view.ids == i)
+                if len(mine) < config.min_segment_points:
+                    continue
+                partial.append(view.points[mine[_resample(len(mine), config.partial_points, rng)]])
+                gt.append(gt_world)
+                visible.append(len(mine))
+                category.append(cat)
+                name.append(obj_name)
+    empty3 = np.zeros((0, config.partial_points, 3), np.float32)
+    return {
+        "seg_points": np.asarray(seg_points, np.float32).reshape(-1, config.num_points, 3),
+        "seg_ids": np.asarray(seg_ids, np.int8).reshape(-1, config.num_points),
+        "seg_num_objects": np.asarray(seg_counts, np.int32),
+        "comp_partial": np.asarray(partial, np.float32) if partial else empty3,
+        "comp_gt": np.asarray(gt, np.float32).reshape(-1, config.gt_points, 3),
+        "comp_visible": np.asarray(visible, np.int32),
+        "comp_category": np.asarray(category, dtype="<U32"),
+        "comp_name": np.asarray(name, dtype="<U64"),
+    }
+
+
+def _shard_path(directory: Path, index: int) -> Path:
+    return directory / f"shard_{index:05d}.npz"
+
+
+def _write_shard(args: tuple[DataConfig, str, int]) -> int:
+    config, directory, index = args
+    arrays = make_shard(config, index)
+    final = _shard_path(Path(directory), index)
+    temporary = final.with_name(f".{final.stem}.{os.getpid()}.tmp.npz")
+    np.savez(temporary, **arrays)
+    os.replace(temporary, final)
+    return index
+
+
+def _config_json(config: DataConfig) -> dict:
+    return {"format_version": FORMAT_VERSION, **dataclasses.asdict(config)}
+
+
+def generate_dataset(
+    directory: str | Path, config: DataConfig, workers: int = 1, progress: bool = True
+) -> Path:
+    """Write config.num_shards shards into directory; shards already there are kept (resumption).
+
+    workers > 1 uses a spawn process pool (workers run JAX on the CPU so that they leave an accelerator to
+    the trainer). A directory made with another config is refused.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    manifest = directory / "dataset.json"
+    if manifest.exists():
+        stored = json.loads(manifest.read_text())
+        if stored != _config_json(config):
+            diff = sorted(k for k in stored if stored.get(k) != _config_json(config).get(k))
+            raise GppError(
+                f"{manifest} was written with another config (differs in {', '.join(diff)}); "
+                "use a new directory or the same config to resume"
+            )
+    else:
+        manifest.write_text(json.dumps(_config_json(config), indent=2) + "\n")
+    todo = [i for i in range(config.num_shards) if not _shard_path(directory, i).exists()]
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    columns = (TextColumn(f"shards {config.split}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
+    with Progress(*columns, disable=not progress) as bar:
+        task = bar.add_task("", total=config.num_shards, completed=config.num_shards - len(todo))
+        jobs = [(config, str(directory), i) for i in todo]
+        if workers <= 1:
+            for job in jobs:
+                _write_shard(job)
+                bar.advance(task)
+        else:
+            previous = os.environ.get("JAX_PLATFORMS")
+            os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
+            try:
+                with multiprocessing.get_context("spawn").Pool(workers) as pool:
+                    for _ in pool.imap_unordered(_write_shard, jobs):
+                        bar.advance(task)
+            finally:
+                if previous is None:
+                    os.environ.pop("JAX_PLATFORMS", None)
+                else:
+                    os.environ["JAX_PLATFORMS"] = previous
+    return directory
+
+
+def load_dataset(directory: str | Path, max_shards: int | None = None) -> dict[str, np.ndarray]:
+    """Concatenate the shards of a dataset directory (allow_pickle=False); errors name the missing file."""
+    directory = Path(directory)
+    manifest = directory / "dataset.json"
+    if not manifest.is_file():
+        raise GppError(f"not a perception dataset (no {manifest})")
+    config = json.loads(manifest.read_text())
+    count = config["num_shards"] if max_shards is None else min(max_shards, config["num_shards"])
+    parts: dict[str, list[np.ndarray]] = {}
+    for index in range(count):
+        path = _shard_path(directory, index)
+        if not path.is_file():
+            raise GppError(f"dataset shard missing: {path} (resume generation to complete it)")
+        try:
+            with np.load(path, allow_pickle=False) as shard:
+                for key in shard.files:
+                    parts.setdefault(key, []).append(shard[key])
+        except (OSError, ValueError) as error:
+            raise GppError(f"cannot read dataset shard {path}: {error}") from error
+    return {key: np.concatenate(values) for key, values in parts.items()}

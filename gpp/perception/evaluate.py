@@ -1,0 +1,132 @@
+"""Evaluation and post-hoc calibration of the perception networks on generated datasets (host loops over
+jitted batched inference)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from gpp.perception.calibration import (
+    auroc,
+    expected_calibration_error,
+    fit_platt,
+    fit_temperature,
+    segmentation_certainty,
+)
+from gpp.perception.completion import CompleterParams, complete_raw, mirrored_baseline
+from gpp.perception.metrics import completion_scores, score_segmentation
+from gpp.perception.segmentation import SegmenterParams, segment_logits
+from gpp.perception.training import batched_apply
+
+_segment_logits_batch = jax.jit(jax.vmap(segment_logits, in_axes=(None, 0)))
+_complete_raw_batch = jax.jit(jax.vmap(complete_raw, in_axes=(None, 0)))
+
+
+def segmentation_logits(params: SegmenterParams, points: np.ndarray, batch_size: int = 64) -> np.ndarray:
+    """Raw logits (S, N, K + 1) of scene clouds points (S, N, 3) world [m]."""
+    return np.concatenate(batched_apply(_segment_logits_batch, params, points, batch_size))
+
+
+def segmentation_report(
+    params: SegmenterParams, points: np.ndarray, gt_ids: np.ndarray, logits: np.ndarray | None = None
+) -> tuple[dict, dict]:
+    """Metrics of the segmenter on scenes points (S, N, 3) with gt ids (S, N).
+
+    Returns (metrics, arrays): metrics has mean_iou (over ground-truth objects, Hungarian-matched; unmatched
+    objects count 0), found_fraction (objects with IoU >= 0.5), ece and auroc of U for predicting that the
+    point's argmax slot is its object's matched slot, point_accuracy, counts; arrays has certainty and
+    correct (all points), logits (S, N, K + 1).
+    """
+    if logits is None:
+        logits = segmentation_logits(params, points)
+    certainty = segmentation_certainty(logits, params.config.temperature)
+    z = logits / params.config.temperature
+    probs = np.exp(z - z.max(-1, keepdims=True))
+    probs = (probs / probs.sum(-1, keepdims=True))[..., :-1]
+    labels = np.where(certainty >= params.config.threshold, probs.argmax(-1), -1)
+    ious, correct = [], []
+    for s in range(len(points)):
+        score = score_segmentation(probs[s], labels[s], gt_ids[s])
+        ious.append(score.iou)
+        correct.append(score.point_correct)
+    iou = np.concatenate(ious) if ious else np.zeros(0)
+    correct_all = np.concatenate(correct) if correct else np.zeros(0, bool)
+    metrics = {
+        "scenes": len(points),
+        "objects": len(iou),
+        "mean_iou": float(iou.mean()) if len(iou) else float("nan"),
+        "found_fraction": float((iou >= 0.5).mean()) if len(iou) else float("nan"),
+        "point_accuracy": float(correct_all.mean()) if len(correct_all) else float("nan"),
+        "ece": expected_calibration_error(certainty.ravel(), correct_all),
+        "auroc": auroc(certainty.ravel(), correct_all),
+        "unlabeled_fraction": float((labels < 0).mean()) if labels.size else float("nan"),
+    }
+    return metrics, {"certainty": certainty.ravel(), "correct": correct_all, "logits": logits}
+
+
+def calibrate_segmenter(params: SegmenterParams, points: np.ndarray, gt_ids: np.ndarray) -> SegmenterParams:
+    """Fit the logit temperature on held-out scenes (binary NLL of U against correctness)."""
+    base = params.replace(config=dataclasses.replace(params.config, temperature=1.0))
+    _, arrays = segmentation_report(base, points, gt_ids)
+    temperature = fit_temperature(arrays["logits"].reshape(-1, arrays["logits"].shape[-1]), arrays["correct"])
+    return params.replace(config=dataclasses.replace(params.config, temperature=temperature))
+
+
+def completion_outputs(
+    params: CompleterParams, partial: np.ndarray, batch_size: int = 64
+) -> tuple[np.ndarray, np.ndarray]:
+    """(points (C, M, 3) world [m], raw logits (C, M)) of partial clouds (C, n, 3) world [m]."""
+    outs = batched_apply(_complete_raw_batch, params, partial, batch_size)
+    return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
+
+
+def completion_report(
+    params: CompleterParams, partial: np.ndarray, gt: np.ndarray, baseline_seed: int = 0
+) -> tuple[dict, dict]:
+    """Metrics of the completer on partial clouds (C, n, 3) against ground-truth clouds (C, G, 3).
+
+    metrics: chamfer_mm (mean over segments of the symmetric Chamfer distance), within_beta (fraction of
+    completed points within beta of the ground truth), ece / auroc of the calibrated certainty for predicting
+    within-beta, and the mirrored-partial baseline's chamfer_mm and within_beta.
+    """
+    points, logits = completion_outputs(params, partial)
+    cfg = params.config
+    certainty = 1.0 / (1.0 + np.exp(-(cfg.calibration_scale * logits + cfg.calibration_bias)))
+    rng = np.random.default_rng(baseline_seed)
+    chamfer, within, base_chamfer, base_within = [], [], [], []
+    for c in range(len(partial)):
+        score = completion_scores(points[c], gt[c], cfg.beta)
+        chamfer.append(score["chamfer"])
+        within.append(score["within_beta"])
+        base = completion_scores(mirrored_baseline(partial[c], cfg.num_points_out, rng), gt[c], cfg.beta)
+        base_chamfer.append(base["chamfer"])
+        base_within.append(base["within_beta"].mean())
+    within_all = np.concatenate(within) if within else np.zeros(0, bool)
+    metrics = {
+        "segments": len(partial),
+        "chamfer_mm": 1000.0 * float(np.mean(chamfer)) if chamfer else float("nan"),
+        "within_beta": float(within_all.mean()) if len(within_all) else float("nan"),
+        "ece": expected_calibration_error(certainty.ravel(), within_all),
+        "auroc": auroc(certainty.ravel(), within_all),
+        "baseline_chamfer_mm": 1000.0 * float(np.mean(base_chamfer)) if base_chamfer else float("nan"),
+        "baseline_within_beta": float(np.mean(base_within)) if base_within else float("nan"),
+    }
+    arrays = {
+        "certainty": certainty.ravel(),
+        "correct": within_all,
+        "logits": logits,
+        "points": points,
+        "chamfer": np.asarray(chamfer),
+    }
+    return metrics, arrays
+
+
+def calibrate_completer(params: CompleterParams, partial: np.ndarray, gt: np.ndarray) -> CompleterParams:
+    """Fit Platt scaling (scale, bias) of the uncertainty logits on held-out segments."""
+    _, arrays = completion_report(params, partial, gt)
+    scale, bias = fit_platt(arrays["logits"].ravel(), arrays["correct"])
+    return params.replace(
+        config=dataclasses.replace(params.config, calibration_scale=scale, calibration_bias=bias)
+    )

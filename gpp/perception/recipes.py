@@ -1,0 +1,209 @@
+"""Named training recipes (data, model and optimiser configs) and the job that runs one end to end:
+generate data, train the segmenter, calibrate it, train the completer's two stages, calibrate, save."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gpp.errors import unknown_name
+from gpp.perception.checkpoint import save_checkpoint
+from gpp.perception.completion import CompletionConfig
+from gpp.perception.data import DataConfig, generate_dataset, load_dataset
+from gpp.perception.evaluate import (
+    calibrate_completer,
+    calibrate_segmenter,
+    completion_report,
+    segmentation_report,
+)
+from gpp.perception.segmentation import SegmentationConfig
+from gpp.perception.training import TrainConfig, train_completer, train_segmenter
+
+
+@dataclasses.dataclass(frozen=True)
+class Recipe:
+    """Everything one training job needs. Validation data come from the train split with another seed."""
+
+    name: str
+    segmentation: SegmentationConfig
+    completion: CompletionConfig
+    train_data: DataConfig
+    validation_data: DataConfig
+    segmentation_training: TrainConfig
+    shape_training: TrainConfig
+    uncertainty_training: TrainConfig
+
+
+def _tiny() -> Recipe:
+    data = DataConfig(
+        source="synthetic",
+        split="train",
+        num_shards=2,
+        scenes_per_shard=3,
+        max_objects=3,
+        num_points=256,
+        partial_points=128,
+        gt_points=256,
+        min_segment_points=20,
+    )
+    return Recipe(
+        name="tiny",
+        segmentation=SegmentationConfig(
+            num_slots=3,
+            num_points=256,
+            k_neighbours=8,
+            edge_widths=(16,),
+            edge2_width=16,
+            global_width=32,
+            head_widths=(32,),
+        ),
+        completion=CompletionConfig(
+            num_points_in=128,
+            num_points_out=128,
+            encoder_widths1=(16, 32),
+            encoder_widths2=(32, 64),
+            decoder_widths=(64,),
+            uncertainty_widths=(64,),
+        ),
+        train_data=data,
+        validation_data=dataclasses.replace(data, num_shards=1, seed=1),
+        segmentation_training=TrainConfig(steps=40, batch_size=4, steps_per_call=20, warmup_steps=5),
+        shape_training=TrainConfig(steps=40, batch_size=4, steps_per_call=20, warmup_steps=5),
+        uncertainty_training=TrainConfig(steps=20, batch_size=4, steps_per_call=20, warmup_steps=5),
+    )
+
+
+def _full() -> Recipe:
+    data = DataConfig(source="sim", split="train", task="packing", num_shards=96, scenes_per_shard=16)
+    return Recipe(
+        name="full",
+        segmentation=SegmentationConfig.for_task("packing"),
+        completion=CompletionConfig.for_task("packing"),
+        train_data=data,
+        validation_data=dataclasses.replace(data, num_shards=8, seed=1),
+        segmentation_training=TrainConfig(steps=6000, batch_size=32, steps_per_call=200),
+        shape_training=TrainConfig(steps=8000, batch_size=32, steps_per_call=200),
+        uncertainty_training=TrainConfig(steps=3000, batch_size=32, steps_per_call=200),
+    )
+
+
+RECIPES = {"tiny": _tiny, "full": _full}
+
+
+def get_recipe(name: str, **overrides) -> Recipe:
+    """The recipe called name with top-level fields replaced by overrides."""
+    if name not in RECIPES:
+        raise unknown_name("recipe", name, list(RECIPES))
+    return dataclasses.replace(RECIPES[name](), **overrides)
+
+
+def _subset(data: dict, prefix: str) -> dict:
+    return {k: v for k, v in data.items() if k.startswith(prefix)}
+
+
+def run_recipe(
+    recipe: Recipe,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    workers: int = 1,
+    progress: bool = True,
+    log=print,
+) -> dict:
+    """Generate (or resume) the data, train and calibrate both networks, write checkpoints under
+    out_dir/segmentation/<task> and out_dir/completion/<task> plus out_dir/training_<name>.json.
+    Returns the report (timings, loss histories, validation metrics)."""
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    report: dict = {"recipe": recipe.name, "timings_s": {}}
+    start = time.perf_counter()
+    generate_dataset(data_dir / "train", recipe.train_data, workers, progress)
+    generate_dataset(data_dir / "validation", recipe.validation_data, workers, progress)
+    report["timings_s"]["data"] = time.perf_counter() - start
+    train, val = load_dataset(data_dir / "train"), load_dataset(data_dir / "validation")
+    report["samples"] = {
+        "train_scenes": len(train["seg_points"]),
+        "train_segments": len(train["comp_partial"]),
+        "validation_scenes": len(val["seg_points"]),
+        "validation_segments": len(val["comp_partial"]),
+    }
+    log(f"data: {report['samples']} in {report['timings_s']['data']:.0f} s")
+    bar = "training" if progress else None
+
+    seg, history = train_segmenter(
+        recipe.segmentation,
+        recipe.segmentation_training,
+        train["seg_points"],
+        train["seg_ids"],
+        progress=bar and "segmentation",
+    )
+    report["timings_s"]["segmentation"] = history["seconds"]
+    report["segmentation_loss"] = history["loss"]
+    seg = calibrate_segmenter(seg, val["seg_points"], val["seg_ids"])
+    report["segmentation_validation"], _ = segmentation_report(seg, val["seg_points"], val["seg_ids"])
+    log(f"segmentation: {history['seconds']:.0f} s, validation {report['segmentation_validation']}")
+
+    comp, history = train_completer(
+        recipe.completion,
+        recipe.shape_training,
+        train["comp_partial"],
+        train["comp_gt"],
+        "shape",
+        progress=bar and "completion",
+    )
+    report["timings_s"]["completion_shape"] = history["seconds"]
+    report["completion_shape_loss"] = history["loss"]
+    comp, history = train_completer(
+        recipe.completion,
+        recipe.uncertainty_training,
+        train["comp_partial"],
+        train["comp_gt"],
+        "uncertainty",
+        init=comp,
+        progress=bar and "completion",
+    )
+    report["timings_s"]["completion_uncertainty"] = history["seconds"]
+    report["completion_uncertainty_loss"] = history["loss"]
+    comp = calibrate_completer(comp, val["comp_partial"], val["comp_gt"])
+    report["completion_validation"], _ = completion_report(comp, val["comp_partial"], val["comp_gt"])
+    log(f"completion: validation {report['completion_validation']}")
+
+    metadata = {
+        "recipe": recipe.name,
+        "train_data": dataclasses.asdict(recipe.train_data),
+        "samples": report["samples"],
+    }
+    save_checkpoint(
+        out_dir / "segmentation" / recipe.segmentation.task,
+        seg,
+        {
+            **metadata,
+            "training": dataclasses.asdict(recipe.segmentation_training),
+            "validation": report["segmentation_validation"],
+        },
+    )
+    save_checkpoint(
+        out_dir / "completion" / recipe.completion.task,
+        comp,
+        {
+            **metadata,
+            "training": [
+                dataclasses.asdict(recipe.shape_training),
+                dataclasses.asdict(recipe.uncertainty_training),
+            ],
+            "validation": report["completion_validation"],
+        },
+    )
+    report["timings_s"]["total"] = time.perf_counter() - start
+    (out_dir / f"training_{recipe.name}.json").write_text(
+        json.dumps(report, indent=2, default=_jsonable) + "\n"
+    )
+    return report
+
+
+def _jsonable(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value)}")

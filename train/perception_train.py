@@ -1,0 +1,53 @@
+"""Generate perception data and train + calibrate the segmentation and completion networks.
+
+Examples:
+  python train/perception_train.py --recipe tiny --data-dir /tmp/pdata --out /tmp/pweights   # CPU smoke run
+  python train/perception_train.py --recipe full --workers 16 --out assets/weights           # GPU job
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import tyro
+
+import gpp  # noqa: F401  (process flags before jax)
+from gpp.perception.recipes import get_recipe, run_recipe
+
+
+@dataclasses.dataclass(frozen=True)
+class Args:
+    recipe: str = "tiny"  # tiny (CPU test) or full (GPU)
+    data_dir: Path = Path("data/perception")  # shards; an interrupted run resumes from here
+    out: Path = Path("assets/weights")  # checkpoints: OUT/segmentation/<task>, OUT/completion/<task>
+    workers: int = 1  # data generation processes
+    train_shards: int | None = None  # override the recipe's number of training shards
+    segmentation_steps: int | None = None
+    shape_steps: int | None = None
+    uncertainty_steps: int | None = None
+
+
+def main(args: Args) -> int:
+    recipe = get_recipe(args.recipe)
+    if args.train_shards is not None:
+        recipe = dataclasses.replace(
+            recipe, train_data=dataclasses.replace(recipe.train_data, num_shards=args.train_shards)
+        )
+    for field, steps in (
+        ("segmentation_training", args.segmentation_steps),
+        ("shape_training", args.shape_steps),
+        ("uncertainty_training", args.uncertainty_steps),
+    ):
+        if steps is not None:
+            recipe = dataclasses.replace(
+                recipe, **{field: dataclasses.replace(getattr(recipe, field), steps=steps)}
+            )
+    report = run_recipe(recipe, args.data_dir, args.out, workers=args.workers)
+    print(f"done in {report['timings_s']['total']:.0f} s; checkpoints under {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args)))
