@@ -109,12 +109,13 @@ class RegraspGraph:
         """Cost of one pick or place with `grasp` at `column` (goal term included for goal columns)."""
         return self.step_cost + self.grasp_cost[grasp] + self.place_cost[column] + self.terminal_cost(column)
 
-    def lower_bound(self) -> float:
+    def lower_bound(self, grasp_mask: np.ndarray | None = None) -> float:
         """DESIGN.md's early-stop bound: 2 step + 2 min grasp cost + min goal term.
 
-        The minimum is over grasps that are feasible somewhere (padding rows excluded); no plan can cost less.
+        The minimum is over the grasps in `grasp_mask` (G,) bool (default: those feasible somewhere, which
+        excludes padding rows); no plan over those grasps can cost less.
         """
-        used = self.feasible.any(axis=1)
+        used = self.feasible.any(axis=1) if grasp_mask is None else np.asarray(grasp_mask, dtype=bool)
         min_grasp = float(self.grasp_cost[used].min()) if used.any() else 0.0
         goal_terms = self.place_cost[1 + self.n_temporary :] + self.goal_cost
         return 2.0 * self.step_cost + 2.0 * min_grasp + float(goal_terms.min())

@@ -1,0 +1,150 @@
+"""Algorithm 1 on a fake box world whose feasible grasps are known exactly (see _planning_fakes)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _planning_fakes import (
+    box_object,
+    make_components,
+    on_side_at,
+    straight_motion,
+    upright_at,
+    upside_down_at,
+)
+
+from gpp.errors import GppError
+from gpp.frames import CANONICAL_GOAL_XY
+from gpp.planning.regrasp import MotionResult, PlannerConfig, plan_regrasp
+
+SMALL = PlannerConfig(iterations=4, grasps_per_iteration=40, temporary_places_per_iteration=3)
+
+
+def test_flip_needs_a_regrasp_on_a_side_face():
+    box = box_object()
+    goal = (upside_down_at(*CANONICAL_GOAL_XY), 0.0, 0)
+    plan = plan_regrasp(
+        [box], [goal], np.zeros((0, 3)), make_components(motion=straight_motion), SMALL, key=0
+    )
+    assert plan.found, plan.reason
+    assert plan.n_steps == 4
+    assert [s.kind for s in plan.steps] == ["grasp", "place", "grasp", "place"]
+    assert [s.placement for s in plan.steps] == ["start", "temporary", "temporary", "goal"]
+    assert plan.cost == pytest.approx(4.0)  # step cost only
+    assert plan.cost_terms["step"] == pytest.approx(4.0)
+    # the temporary place rests the box on a y face: its z axis is horizontal
+    assert abs(plan.steps[1].world_from_obj[2, 2]) < 1e-9
+    for step in plan.steps:  # every hand pose is the placement composed with a grasp approaching from above
+        assert step.world_from_hand[2, 2] >= 0.5
+        np.testing.assert_allclose(step.world_from_hand[:3, 3], step.q[:3], atol=1e-6)
+    assert plan.steps[0].grasp_index == plan.steps[1].grasp_index != plan.steps[2].grasp_index
+    assert plan.steps[3].world_from_obj == pytest.approx(goal[0])
+    # a 4-step plan is above the early-stop bound (2 steps): every iteration runs
+    assert plan.diagnostics.iterations == (SMALL.iterations,)
+    assert plan.diagnostics.grasps_sampled == SMALL.iterations * SMALL.grasps_per_iteration
+    assert plan.diagnostics.places_sampled == SMALL.iterations * SMALL.temporary_places_per_iteration
+    assert plan.diagnostics.motion_queries == 4
+
+
+def test_direct_goal_stops_after_the_first_iteration():
+    plan = plan_regrasp(
+        [box_object()], [(upright_at(*CANONICAL_GOAL_XY), 0.0, 0)], np.zeros((0, 3)), make_components(), SMALL
+    )
+    assert plan.found and plan.n_steps == 2
+    assert plan.diagnostics.iterations == (1,)
+    assert plan.cost == pytest.approx(2.0)
+
+
+def test_unreachable_goal_gives_no_plan_within_the_budget():
+    plan = plan_regrasp(
+        [box_object()], [(upright_at(3.0, 0.0), 0.0, 0)], np.zeros((0, 3)), make_components(), SMALL
+    )
+    assert not plan.found
+    assert "goal" in plan.reason
+    assert plan.diagnostics.iterations == (SMALL.iterations,)
+    assert plan.to_json()["found"] is False and "reason" in plan.to_json()
+
+
+def test_motion_failures_forbid_segments_and_the_search_resumes():
+    failed_targets: list[tuple] = []
+
+    def picky_motion(q_from, q_to, obstacles, held):
+        # refuse the first three distinct places at the goal, then accept anything
+        at_goal = q_to[0] < 0
+        key = tuple(np.round(q_to, 6))
+        if held is not None and at_goal and len(failed_targets) < 3 and key not in failed_targets:
+            failed_targets.append(key)
+            return MotionResult(False, np.zeros((0, 6)))
+        return MotionResult(True, np.stack([q_from, q_to]))
+
+    goal = (upright_at(*CANONICAL_GOAL_XY), 0.0, 0)
+    plan = plan_regrasp([box_object()], [goal], np.zeros((0, 3)), make_components(motion=picky_motion), SMALL)
+    assert plan.found
+    assert plan.diagnostics.forbidden_segments == 3
+    assert tuple(np.round(plan.steps[-1].q, 6)) not in failed_targets
+    assert plan.n_steps == 2  # other direct grasps exist
+    for step in plan.steps:
+        assert step.path.shape == (2, 6)
+
+
+def test_the_cheapest_object_wins_and_impossible_objects_are_skipped():
+    boxes = [box_object(0.35, -0.1, seed=1), box_object(0.40, 0.1, seed=2), box_object(0.45, 0.0, seed=3)]
+    goals = [
+        (upright_at(3.0, 0.0), 0.0, 0),  # unreachable
+        (upright_at(*CANONICAL_GOAL_XY), 5.0, 1),  # reachable, expensive task cost
+        (upright_at(-0.3, 0.2), 1.0, 2),  # reachable, cheaper
+    ]
+    plan = plan_regrasp(boxes, goals, np.zeros((0, 3)), make_components(), SMALL, key=3)
+    assert plan.found
+    assert plan.object_index == 2 and plan.goal_index == 2
+    assert plan.cost == pytest.approx(2.0 + 1.0)
+    assert plan.cost_terms["goal"] == pytest.approx(1.0)
+    assert len(plan.diagnostics.iterations) == 3
+
+
+def test_grasp_cost_prefers_regrasps_over_a_poor_direct_grasp():
+    # Lying on a side face at the goal, only grasps with theta in [30, 60] deg work at both start and goal;
+    # make exactly those poor (p = 0.05). The step cost takes one of them (2 steps); an uncertainty cost with
+    # step weight 1e-3 regrasps through temporary places to use good grasps only.
+    def prob(theta):
+        return np.where((np.cos(theta) > 0.4) & (np.sin(theta) > 0.4), 0.05, 0.99)
+
+    goal = (on_side_at(*CANONICAL_GOAL_XY), 0.0, 0)
+    config = PlannerConfig(iterations=6, grasps_per_iteration=60, temporary_places_per_iteration=3)
+    step_plan = plan_regrasp([box_object()], [goal], np.zeros((0, 3)), make_components("step"), config)
+    mc_plan = plan_regrasp(
+        [box_object()], [goal], np.zeros((0, 3)), make_components("mc", grasp_prob=prob, step=1e-3), config
+    )
+    assert step_plan.found and step_plan.n_steps == 2
+    assert mc_plan.found and mc_plan.n_steps > 2
+    assert mc_plan.cost_terms["grasp"] < 0.5 * -np.log(0.05)
+    assert mc_plan.cost < 2e-3 + -np.log(0.05)  # cheaper than any direct plan under its own cost
+
+
+def test_none_cost_returns_the_first_plan_after_one_iteration():
+    goal = (upside_down_at(*CANONICAL_GOAL_XY), 0.0, 0)
+    plan = plan_regrasp(
+        [box_object()], [goal], np.zeros((0, 3)), make_components("none", step=0.0, task=0.0), SMALL
+    )
+    assert plan.found and plan.n_steps in (4, 6)  # a flip needs a regrasp; the first plan may take two
+    assert plan.diagnostics.iterations == (1,)
+
+
+def test_seeded_runs_are_deterministic():
+    goal = (upside_down_at(*CANONICAL_GOAL_XY), 0.0, 0)
+    plans = [
+        plan_regrasp([box_object()], [goal], np.zeros((0, 3)), make_components(), SMALL, key=7)
+        for _ in range(2)
+    ]
+    assert [s.grasp_index for s in plans[0].steps] == [s.grasp_index for s in plans[1].steps]
+    np.testing.assert_array_equal(plans[0].steps[1].world_from_hand, plans[1].steps[1].world_from_hand)
+
+
+def test_bad_inputs_are_rejected():
+    with pytest.raises(GppError, match="out of range"):
+        plan_regrasp([box_object()], [(np.eye(4), 0.0, 3)], np.zeros((0, 3)), make_components(), SMALL)
+    with pytest.raises(GppError, match="iterations"):
+        PlannerConfig(iterations=0)
+    with pytest.raises(GppError, match="unknown task"):
+        PlannerConfig.for_task("juggling")
+    assert PlannerConfig.for_task("bottles").grasps_per_iteration == 100
