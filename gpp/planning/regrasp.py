@@ -357,9 +357,11 @@ class _ObjectGraph:
     done: bool = False
 
     def graph(self) -> search.RegraspGraph:
+        """The graph of the rows sampled so far (a prefix of the padded rows: row indices are unchanged)."""
+        rows = slice(0, self.rows_used)
         return search.RegraspGraph(
-            feasible=self.feasible,
-            grasp_cost=self.grasp_cost,
+            feasible=self.feasible[rows],
+            grasp_cost=self.grasp_cost[rows],
             place_cost=self.place_cost,
             goal_cost=self.goal_cost,
             step_cost=0.0,  # replaced by the caller
@@ -498,7 +500,10 @@ def plan_regrasp(
             og.result = result
             if result.found and (
                 weights.first_plan
-                or (config.early_stop and result.cost <= graph.lower_bound(og.grasp_valid) + 1e-9)
+                or (
+                    config.early_stop
+                    and result.cost <= graph.lower_bound(og.grasp_valid[: og.rows_used]) + 1e-9
+                )
             ):
                 og.done = True
             timer.host += time.perf_counter() - start
