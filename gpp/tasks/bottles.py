@@ -73,6 +73,17 @@ def coaster_from_points(points: np.ndarray) -> Coaster:
     return Coaster(top_centre=centre, radius=float(0.25 * np.sum(high - low)))
 
 
+def coasters_from_fixtures(fixtures: Sequence[Any]) -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth coasters of a scene: (m, 3) top centres and (m,) radii [m] from its fixtures.
+
+    fixtures: objects with `shape`, `size` and `pos` like gpp.sim.world.Fixture; cylinders named "coaster*"
+    (size = radius, half height; pos = centre) are the coasters.
+    """
+    coasters = [f for f in fixtures if f.shape == "cylinder" and str(f.name).startswith("coaster")]
+    centres = np.array([[f.pos[0], f.pos[1], f.pos[2] + f.size[1]] for f in coasters]).reshape(-1, 3)
+    return centres, np.array([f.size[0] for f in coasters], dtype=np.float64)
+
+
 def coasters_from_obstacles(obstacles: np.ndarray, config: BottlesConfig) -> list[Coaster]:
     """Coasters as clusters of obstacle points between 2 mm and `coaster_max_height` above the table."""
     points = check_obstacles(obstacles)
