@@ -128,49 +128,65 @@ def _raycast(meshes: list) -> tuple[np.ndarray, np.ndarray]:
     return locations.astype(np.float32), owner[faces].astype(np.int64)
 
 
+def ground_truth_points(obj) -> np.ndarray:
+    """Ground-truth surface points (G, 3) of an object, model frame [m]: gpp.sensor.ground_truth's cloud
+    (views from 10 directions, 2 mm voxels) when available, else an even sampling of the mesh surface."""
+    try:
+        from gpp.sensor.ground_truth import ground_truth_cloud
+    except ImportError:
+        import trimesh
+
+        points, _ = trimesh.sample.sample_surface_even(obj.mesh, 6000, seed=0)
+        return np.asarray(points, np.float64)
+    return np.asarray(ground_truth_cloud(obj)[0], np.float64)
+
+
 def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[SceneView]]:
-    """Simulated scenes (gpp.sim) sensed by gpp.sensor, objects removed one at a time in random order."""
+    """Simulated scenes (gpp.sim, settled with physics) sensed by the depth camera, objects removed one at
+    a time in random order. Only the first view (the workspace) is kept: the packing task's second view
+    looks into the empty box. Rendering uses the sensor's trimesh/embree reference caster, the fastest on
+    a CPU worker."""
     from gpp.objects.sets import load_object_set
-    from gpp.sensor.camera import render_clouds
-    from gpp.sensor.ground_truth import ground_truth_cloud
+    from gpp.sensor.camera import reference_clouds
     from gpp.sim.scenes import make_scenes
 
     objects = load_object_set(config.split)
     gt_cache: dict[str, np.ndarray] = {}
     while True:
-        scene = make_scenes(config.task, objects, 1, int(rng.integers(2**31)))[0]
-        order = rng.permutation(len(scene.objects))
-        subscenes = []
-        for keep in range(len(scene.objects), 0, -1):
-            present = np.sort(order[:keep])
-            subscenes.append(
-                (
-                    present,
+        scenes = make_scenes(config.task, objects, config.scenes_per_shard, int(rng.integers(2**31)))
+        for scene in scenes:
+            order = rng.permutation(len(scene.objects))
+            subscenes = []
+            for keep in range(len(scene.objects), 0, -1):
+                present = np.sort(order[:keep])
+                subscenes.append(
                     dataclasses.replace(
                         scene,
-                        objects=[scene.objects[i] for i in present],
-                        world_from_obj=np.asarray(scene.world_from_obj)[present],
-                    ),
+                        objects=tuple(scene.objects[i] for i in present),
+                        world_from_obj=scene.world_from_obj[present],
+                    )
                 )
-            )
-        clouds = render_clouds([s for _, s in subscenes])
-        views = []
-        for (present, sub), cloud in zip(subscenes, clouds, strict=True):
-            described = []
-            for obj, pose in zip(sub.objects, np.asarray(sub.world_from_obj), strict=True):
-                if obj.name not in gt_cache:
-                    gt_cache[obj.name] = np.asarray(ground_truth_cloud(obj)[0], np.float64)
-                model_points = gt_cache[obj.name]
-                world = model_points @ pose[:3, :3].T + pose[:3, 3]
-                pick = rng.choice(len(world), config.gt_points, replace=len(world) < config.gt_points)
-                described.append((obj.category, obj.name, world[pick].astype(np.float32)))
-            views.append(
-                SceneView(
-                    np.asarray(cloud.points, np.float32), np.asarray(cloud.ids, np.int64), tuple(described)
+            views = []
+            for sub, cloud in zip(subscenes, reference_clouds(subscenes), strict=True):
+                first = np.asarray(cloud.view) == 0
+                described = []
+                for obj, pose in zip(sub.objects, sub.world_from_obj, strict=True):
+                    if obj.name not in gt_cache:
+                        gt_cache[obj.name] = ground_truth_points(obj)
+                    model_points = gt_cache[obj.name]
+                    pick = rng.choice(
+                        len(model_points), config.gt_points, replace=len(model_points) < config.gt_points
+                    )
+                    world = model_points[pick] @ pose[:3, :3].T + pose[:3, 3]
+                    described.append((obj.category, obj.name, world.astype(np.float32)))
+                views.append(
+                    SceneView(
+                        np.asarray(cloud.points, np.float32)[first],
+                        np.asarray(cloud.ids, np.int64)[first],
+                        tuple(described),
+                    )
                 )
-            )
-            del present
-        yield views
+            yield views
 
 
 _SOURCE_FNS: dict[str, Callable[[DataConfig, np.random.Generator], Iterator[list[SceneView]]]] = {
@@ -190,14 +206,15 @@ def _resample(n: int, m: int, rng: np.random.Generator) -> np.ndarray:
     )
 
 
-def make_shard(config: DataConfig, index: int) -> dict[str, np.ndarray]:
-    """The arrays of shard index (deterministic from config.seed and index).
+def make_shard(config: DataConfig, index: int, attempt: int = 0) -> dict[str, np.ndarray]:
+    """The arrays of shard index (deterministic from config.seed, index and attempt: a shard whose worker
+    died, e.g. in an unstable simulation, is retried with the next attempt number).
 
     seg_points (S, num_points, 3) float32 world [m]; seg_ids (S, num_points) int8 (0..K-1, -1 background);
     seg_num_objects (S,); comp_partial (C, partial_points, 3), comp_gt (C, gt_points, 3) float32 world [m];
     comp_visible (C,) visible point count; comp_category, comp_name (C,) unicode.
     """
-    rng = np.random.default_rng([config.seed, index, 7919])
+    rng = np.random.default_rng([config.seed, index, attempt, 7919])
     views = _SOURCE_FNS[config.source](config, rng)
     seg_points, seg_ids, seg_counts = [], [], []
     partial, gt, visible, category, name = [], [], [], [], []
@@ -236,9 +253,9 @@ def _shard_path(directory: Path, index: int) -> Path:
     return directory / f"shard_{index:05d}.npz"
 
 
-def _write_shard(args: tuple[DataConfig, str, int]) -> int:
-    config, directory, index = args
-    arrays = make_shard(config, index)
+def _write_shard(args: tuple[DataConfig, str, int, int]) -> int:
+    config, directory, index, attempt = args
+    arrays = make_shard(config, index, attempt)
     final = _shard_path(Path(directory), index)
     temporary = final.with_name(f".{final.stem}.{os.getpid()}.tmp.npz")
     np.savez(temporary, **arrays)
@@ -251,7 +268,7 @@ def _config_json(config: DataConfig) -> dict:
 
 
 def generate_dataset(
-    directory: str | Path, config: DataConfig, workers: int = 1, progress: bool = True
+    directory: str | Path, config: DataConfig, workers: int = 1, progress: bool = True, max_attempts: int = 4
 ) -> Path:
     """Write config.num_shards shards into directory; shards already there are kept (resumption).
 
@@ -272,29 +289,70 @@ def generate_dataset(
     else:
         manifest.write_text(json.dumps(_config_json(config), indent=2) + "\n")
     todo = [i for i in range(config.num_shards) if not _shard_path(directory, i).exists()]
+    attempts_file = directory / "attempts.json"
+    attempts = (
+        {int(k): v for k, v in json.loads(attempts_file.read_text()).items()}
+        if attempts_file.exists()
+        else {}
+    )
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
     columns = (TextColumn(f"shards {config.split}"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn())
     with Progress(*columns, disable=not progress) as bar:
         task = bar.add_task("", total=config.num_shards, completed=config.num_shards - len(todo))
-        jobs = [(config, str(directory), i) for i in todo]
         if workers <= 1:
-            for job in jobs:
-                _write_shard(job)
+            for index in todo:
+                _write_shard((config, str(directory), index, attempts.get(index, 0)))
                 bar.advance(task)
-        else:
-            previous = os.environ.get("JAX_PLATFORMS")
-            os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
-            try:
-                with multiprocessing.get_context("spawn").Pool(workers) as pool:
-                    for _ in pool.imap_unordered(_write_shard, jobs):
-                        bar.advance(task)
-            finally:
-                if previous is None:
-                    os.environ.pop("JAX_PLATFORMS", None)
-                else:
-                    os.environ["JAX_PLATFORMS"] = previous
+            return directory
+        previous = os.environ.get("JAX_PLATFORMS")
+        os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
+        try:
+            while todo:
+                todo = _run_pool(config, directory, todo, attempts, workers, lambda: bar.advance(task))
+                attempts_file.write_text(json.dumps(attempts) + "\n")
+                if any(a > max_attempts for a in attempts.values()):
+                    raise GppError(
+                        f"data generation in {directory} failed {max_attempts} times on a shard; "
+                        f"attempts: {attempts}"
+                    )
+        finally:
+            if previous is None:
+                os.environ.pop("JAX_PLATFORMS", None)
+            else:
+                os.environ["JAX_PLATFORMS"] = previous
     return directory
+
+
+def _run_pool(
+    config: DataConfig,
+    directory: Path,
+    todo: list[int],
+    attempts: dict[int, int],
+    workers: int,
+    advance: Callable[[], None],
+) -> list[int]:
+    """Run shards todo in a process pool; if a worker dies, the shards in flight get their next attempt.
+    Returns the shards left to do."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures.process import BrokenProcessPool
+
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(workers, mp_context=context) as pool:
+        futures = {
+            pool.submit(_write_shard, (config, str(directory), i, attempts.get(i, 0))): i for i in todo
+        }
+        done: set[int] = set()
+        try:
+            for future in as_completed(futures):
+                done.add(future.result())
+                advance()
+        except BrokenProcessPool:
+            left = [i for i in todo if i not in done and not _shard_path(directory, i).exists()]
+            for i in left:
+                attempts[i] = attempts.get(i, 0) + 1
+            return left
+    return []
 
 
 def load_dataset(directory: str | Path, max_shards: int | None = None) -> dict[str, np.ndarray]:
