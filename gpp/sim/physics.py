@@ -69,7 +69,7 @@ def simulate(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Step B scenes n_steps forward from (qpos, qvel) with zero controls.
 
-    model: one MjModel shared by all scenes, or (C MuJoCo only) one per scene with equal nq/nv.
+    model: one MjModel shared by all scenes, or (C MuJoCo only) one per scene with equal nq / nv.
     qpos: (B, nq), qvel: (B, nv) float. Returns the final (qpos (B, nq), qvel (B, nv)) float64.
     """
     qpos = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
@@ -108,6 +108,20 @@ def _initial_states(models: Sequence[mujoco.MjModel], qpos: np.ndarray, qvel: np
     return np.stack(states)
 
 
+def _rollout_final(model, datas, state: np.ndarray, n_steps: int, max_bytes: int, pooled: bool) -> np.ndarray:
+    """Final FULLPHYSICS state (B, nstate) after n_steps, recording at most max_bytes per rollout call."""
+    from mujoco import rollout
+
+    chunk = max(1, min(n_steps, max_bytes // max(1, 8 * state.shape[0] * state.shape[1])))
+    done = 0
+    while done < n_steps:
+        steps = min(chunk, n_steps - done)
+        out, _ = rollout.rollout(model, datas, state, nstep=steps, persistent_pool=pooled)
+        state = np.ascontiguousarray(out[:, -1, :])
+        done += steps
+    return state
+
+
 def _simulate_mujoco(
     model: mujoco.MjModel | Sequence[mujoco.MjModel],
     qpos: np.ndarray,
@@ -115,25 +129,35 @@ def _simulate_mujoco(
     n_steps: int,
     config: PhysicsConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
-    from mujoco import rollout
-
     batch = qpos.shape[0]
     models = [model] * batch if isinstance(model, mujoco.MjModel) else list(model)
     if len(models) != batch:
         raise ValueError(f"{len(models)} models for {batch} scenes")
     nq, nv = models[0].nq, models[0].nv
+    if any(m.nq != nq or m.nv != nv for m in models):
+        raise ValueError("all models of one simulate call need the same nq and nv")
     n_threads = max(1, min(config.n_threads or cpu_threads(), batch))
-    datas = [mujoco.MjData(models[0]) for _ in range(n_threads)]
     state = _initial_states(models, qpos, qvel)
-    nstate = state.shape[1]
-    chunk = max(1, min(n_steps, config.max_state_bytes // max(1, 8 * batch * nstate)))
-    done = 0
-    while done < n_steps:
-        steps = min(chunk, n_steps - done)
-        arg_model = models[0] if isinstance(model, mujoco.MjModel) else models
-        out, _ = rollout.rollout(arg_model, datas, state, nstep=steps, persistent_pool=n_threads > 1)
-        state = np.ascontiguousarray(out[:, -1, :])
-        done += steps
+    # scenes of one model share a thread pool inside one rollout call; an MjData is sized for its model,
+    # so different models (different meshes) run as separate rollouts on Python threads (rollout releases
+    # the GIL)
+    groups: dict[int, list[int]] = {}
+    for index, m in enumerate(models):
+        groups.setdefault(id(m), []).append(index)
+    if len(groups) == 1:
+        datas = [mujoco.MjData(models[0]) for _ in range(n_threads)]
+        state = _rollout_final(models[0], datas, state, n_steps, config.max_state_bytes, n_threads > 1)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        def run(indices: list[int]) -> None:
+            m = models[indices[0]]
+            state[indices] = _rollout_final(
+                m, [mujoco.MjData(m)], state[indices], n_steps, config.max_state_bytes, False
+            )
+
+        with ThreadPoolExecutor(max_workers=n_threads) as pool:
+            list(pool.map(run, groups.values()))
     # FULLPHYSICS layout: time, qpos, qvel, ...
     return state[:, 1 : 1 + nq].copy(), state[:, 1 + nq : 1 + nq + nv].copy()
 

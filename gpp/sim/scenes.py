@@ -84,29 +84,38 @@ class SceneConfig:
 # ----------------------------------------------------------------------------------------------- objects
 
 
-def _object_pool(
+def _object_source(
     objects_or_split: str | Path | Sequence[ObjectModel], kind: str, seed: int
-) -> list[ObjectModel]:
-    if not isinstance(objects_or_split, (str, Path)):
-        pool = list(objects_or_split)
-        if not pool:
-            raise GppError("the object list is empty")
-        return pool
-    from gpp import objects as objects_package
+) -> str | list[ObjectModel]:
+    """A set name for gpp.objects.sample_objects, or a list of ObjectModels to draw from."""
+    from gpp.objects import SPLITS, load_object_set
 
-    loader = getattr(objects_package, "load_object_set", None)
-    if loader is None:
-        raise GppError("gpp.objects.load_object_set is not available in this installation")
-    source = objects_or_split
-    if kind != "split" and isinstance(source, str) and not Path(source).is_dir():
-        source = {"bottle": "bottles", "block": "blocks"}.get(kind, source)
-    return list(loader(source, seed=seed))
+    if isinstance(objects_or_split, Path) or (
+        isinstance(objects_or_split, str)
+        and objects_or_split not in SPLITS
+        and Path(objects_or_split).is_dir()
+    ):
+        return list(load_object_set(objects_dir=objects_or_split, seed=seed))
+    if isinstance(objects_or_split, str):
+        if kind != "split" and objects_or_split in SPLITS:  # bottles / blocks use their task sets
+            return {"bottle": "bottles", "block": "blocks"}[kind]
+        return objects_or_split
+    pool = list(objects_or_split)
+    if not pool:
+        raise GppError("the object list is empty")
+    return pool
 
 
-def _sample_objects(pool: list[ObjectModel], n: int, rng: np.random.Generator) -> tuple[ObjectModel, ...]:
-    replace = len(pool) < n
-    picks = rng.choice(len(pool), size=n, replace=replace)
-    return tuple(pool[int(i)] for i in picks)
+def _sample_objects(
+    source: str | list[ObjectModel], n: int, rng: np.random.Generator, seed: int
+) -> tuple[ObjectModel, ...]:
+    """n objects, distinct when the source has enough (a list smaller than n is drawn with replacement)."""
+    if isinstance(source, str):
+        from gpp.objects import sample_objects
+
+        return tuple(sample_objects(source, n, rng, seed=seed))
+    picks = rng.choice(len(source), size=n, replace=len(source) < n)
+    return tuple(source[int(i)] for i in picks)
 
 
 # ----------------------------------------------------------------------------------------------- drops
@@ -279,21 +288,22 @@ def make_scenes(
 ) -> list[Scene]:
     """n_scenes settled scenes of `task`, deterministic from `seed`.
 
-    objects_or_split: a list of ObjectModels to sample from, a split name ("train", "test1", "test2") or a
-    folder of meshes (both loaded with gpp.objects.load_object_set). Scene i uses the random stream
+    objects_or_split: a list of ObjectModels to sample from, a split or task-set name of gpp.objects
+    ("train", "test1", "test2", "bottles", ...; the bottles and blocks tasks replace a split by their own
+    task set) or a folder of meshes. Scene i uses the random stream
     (seed, i // scenes_per_object_set) for its objects and fixtures and (seed, i) for its drop poses.
     """
     layout = task_layout(task)
     if n_scenes <= 0:
         raise GppError(f"n_scenes must be positive, got {n_scenes}")
-    pool = _object_pool(objects_or_split, layout.object_kind, seed)
+    source = _object_source(objects_or_split, layout.object_kind, seed)
     group = max(1, config.scenes_per_object_set)
     pending: list[_Pending] = []
     worlds: dict[int, tuple[tuple[ObjectModel, ...], tuple[Fixture, ...], World]] = {}
     for index in range(n_scenes):
         if index // group not in worlds:
             set_rng = np.random.default_rng([seed, index // group, 1])
-            objects = _sample_objects(pool, layout.n_objects, set_rng)
+            objects = _sample_objects(source, layout.n_objects, set_rng, seed)
             fixtures = layout.sample_fixtures(set_rng)
             worlds[index // group] = (objects, fixtures, build_world(objects, fixtures, config.world))
         objects, fixtures, world = worlds[index // group]

@@ -294,27 +294,18 @@ def object_inertia(obj: ObjectModel, config: WorldConfig) -> tuple[float, np.nda
     return mass, com, (vec * eig) @ vec.T
 
 
-def _parts(obj: ObjectModel) -> tuple[trimesh.Trimesh, ...]:
-    if obj.convex_parts:
-        return tuple(obj.convex_parts)
-    # the objects package computes (and caches) a decomposition when the generator gave none
-    import importlib
+def _parts(obj: ObjectModel, max_vertices: int) -> tuple[trimesh.Trimesh, ...]:
+    """Convex parts for collision: gpp.objects.convex_parts (the generator's parts or a cached CoACD run)."""
+    from gpp.objects import convex_parts
 
-    for module_name in ("gpp.objects", "gpp.objects.decompose"):
-        try:
-            module = importlib.import_module(module_name)
-        except ImportError:
-            continue
-        if hasattr(module, "convex_parts"):
-            return tuple(module.convex_parts(obj))
-    return (obj.mesh.convex_hull,)
+    return tuple(convex_parts(obj, max_vertices=max_vertices))
 
 
 def _object_body(index: int, obj: ObjectModel, config: WorldConfig) -> tuple[str, str]:
     """(asset xml, body xml) of object `index` at the origin."""
     mass, com, inertia = object_inertia(obj, config)
     assets, geoms = [], []
-    for k, part in enumerate(_parts(obj)):
+    for k, part in enumerate(_parts(obj, config.max_hull_vertices)):
         hull = part.convex_hull if len(part.vertices) > 3 else part
         if hull.volume < 1e-10:  # flat sliver: MuJoCo cannot compile it; the neighbours cover it
             continue
