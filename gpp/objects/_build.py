@@ -9,6 +9,7 @@ merged vertically where that adds little volume, become `ObjectModel.convex_part
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import manifold3d
 import numpy as np
@@ -283,14 +284,13 @@ class ShapeBuilder:
 
     def build(
         self,
-        longest_extent: float | None = None,
-        target_extents: np.ndarray | None = None,
+        scale_for: Callable[[np.ndarray], np.ndarray],
         max_vertices: int = MAX_PART_VERTICES,
     ) -> tuple[trimesh.Trimesh, tuple[trimesh.Trimesh, ...]]:
         """Union everything, move to the model frame (bottom centre), scale, and return (mesh, convex parts).
 
-        longest_extent: uniform scale so that the longest bounding-box side equals it [m]; or target_extents:
-        (3,) per-axis sizes [m] (non-uniform scale, used for task bottles). Exactly one may be given.
+        scale_for: maps the unscaled bounding-box extents (3,) to the per-axis scale factors (3,) to apply
+        (uniform for the categories, per axis for blocks, coasters and task bottles).
         """
         solids = [manifold3d.Manifold.hull_points(p) for p in self.hulls]
         union = manifold3d.Manifold.batch_boolean(solids, manifold3d.OpType.Add)
@@ -303,13 +303,7 @@ class ShapeBuilder:
         mesh = _to_trimesh(union)
         lo, hi = mesh.bounds
         shift = -np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
-        extents = hi - lo
-        if target_extents is not None:
-            scale = np.asarray(target_extents, float) / extents
-        elif longest_extent is not None:
-            scale = np.full(3, longest_extent / extents.max())
-        else:
-            scale = np.ones(3)
+        scale = np.broadcast_to(np.asarray(scale_for(hi - lo), dtype=float), (3,))
         transform = np.diag(np.append(scale, 1.0))
         transform[:3, 3] = shift * scale
         mesh.apply_transform(transform)

@@ -9,10 +9,12 @@ goal pose.
 
 from __future__ import annotations
 
+import functools
 import zlib
 from collections.abc import Callable
 
 import numpy as np
+import trimesh
 
 from gpp.errors import unknown_name
 from gpp.objects._build import (
@@ -45,6 +47,9 @@ CATEGORIES: dict[str, tuple[float, float]] = {
 }
 TASK_BOTTLE_WIDTH = (0.030, 0.080)  # m, narrow width >= 0.030 and wide width <= 0.080; reference code
 COASTER_HEIGHT = (0.005, 0.020)  # m; reference code
+# Curved shells (bowls, glass bowls) merge bands of a sector while the hull adds at most this volume fraction:
+# fewer convex parts for MJX at the price of filling the cavity near the wall.
+SHELL_MERGE_TOLERANCE = 0.3
 
 
 def _rng(category: str, index: int, seed: int) -> np.random.Generator:
@@ -186,7 +191,14 @@ def _bowl(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         cavity = (r_out(height) - wall) * np.sqrt(1.0 - (1.0 - s) ** 2) ** (1.0 / roundness)
         inner.append(min(cavity, r_out(z) - wall))
     builder.revolve(
-        Profile(z=np.array(zs), r_out=np.array(outer), r_in=np.array(inner), segments=24, sector_size=3)
+        Profile(
+            z=np.array(zs),
+            r_out=np.array(outer),
+            r_in=np.array(inner),
+            segments=24,
+            sector_size=3,
+            merge_tolerance=SHELL_MERGE_TOLERANCE,
+        )
     )
 
 
@@ -217,7 +229,14 @@ def _wine_glass(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         outer.append(r)
         inner.append(0.0 if s <= cavity_start else max(0.02, r - wall))
     builder.revolve(
-        Profile(z=np.array(zs), r_out=np.array(outer), r_in=np.array(inner), segments=24, sector_size=3)
+        Profile(
+            z=np.array(zs),
+            r_out=np.array(outer),
+            r_in=np.array(inner),
+            segments=24,
+            sector_size=3,
+            merge_tolerance=SHELL_MERGE_TOLERANCE,
+        )
     )
 
 
@@ -297,8 +316,8 @@ def _airplane(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     radius = rng.uniform(0.05, 0.075) * (0.8 if style == "jet" else 1.0)
     stations = [
         (-0.5, 0.25, 0.8),
-        (-0.35, 0.6, 0.4),
-        (-0.1, 1.0, 0.0),
+        (-0.38, 0.6, 0.35),
+        (-0.22, 0.92, 0.0),
         (0.3, 1.0, 0.0),
         (0.42, 0.7, 0.15),
         (0.5, 0.2, 0.45),
@@ -310,7 +329,9 @@ def _airplane(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         ring = circle_points(r, r, 0.0, 10)
         section = np.stack([np.full(10, x * length), ring[:, 0], ring[:, 1] + zc], axis=1)
         if lift == 0.0:  # flat belly strip under the mid fuselage: the plane rests on it
-            section[:, 2] = np.maximum(section[:, 2], zc - r * 0.85)
+            section[:, 2] = np.maximum(section[:, 2], 0.25 * radius)
+            belly = np.array([[x * length, -0.6 * r, 0.25 * radius], [x * length, 0.6 * r, 0.25 * radius]])
+            section = np.concatenate([section, belly])
         sections.append(section)
     builder.hull(*sections)
 
@@ -365,7 +386,7 @@ def _airplane(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         engine_r = radius * rng.uniform(0.3, 0.4)
         for side in (-1.0, 1.0):
             y = side * span * rng.uniform(0.15, 0.25)
-            zc = mount - engine_r * 0.9
+            zc = mount - engine_r * 0.7
             front = section_points([wing_x + root_chord * 0.6, y, zc], [1, 0, 0], engine_r, engine_r, 8)
             back = section_points(
                 [wing_x - root_chord * 0.2, y, zc], [1, 0, 0], engine_r * 0.8, engine_r * 0.8, 8
@@ -572,7 +593,7 @@ def _dinosaur(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     for x in xs:
         for y in (-spread, spread):
             hip = np.array([x, y, body_z - body_r * 0.2])
-            foot = np.array([x, y, foot_h])
+            foot = np.array([x, y, max(foot_h, leg_r * 0.85)])  # keep the limb's end above the sole
             _segment(builder, hip, foot, leg_r, leg_r * 0.85)
             builder.hull(
                 box_points([x - foot_len / 2, y - leg_r, 0.0], [x + foot_len / 2, y + leg_r, foot_h])
@@ -616,23 +637,43 @@ def generate(category: str, index: int, seed: int = 0) -> ObjectModel:
         raise unknown_name("category", category, list(CATEGORIES))
     if index < 0:
         raise ValueError(f"index must be >= 0, got {index}")
+    vertices, faces, parts = _generate_arrays(category, int(index), int(seed))
+    return ObjectModel(
+        name=f"{category}_{index}",
+        category=category,
+        mesh=trimesh.Trimesh(vertices.copy(), faces.copy(), process=False),
+        source=None,
+        convex_parts=tuple(trimesh.Trimesh(v.copy(), f.copy(), process=False) for v, f in parts),
+    )
+
+
+@functools.lru_cache(maxsize=4096)
+def _generate_arrays(
+    category: str, index: int, seed: int
+) -> tuple[np.ndarray, np.ndarray, tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    """(vertices, faces, ((part vertices, part faces), ...)) of one instance; cached, callers copy them."""
     rng = _rng(category, index, seed)
     lo, hi = CATEGORIES[category]
     size = rng.uniform(lo, hi)
     builder = ShapeBuilder()
     _GENERATORS[category](rng, builder)
     if category == "block":
-        mesh, parts = builder.build(target_extents=rng.uniform(lo, hi, size=3))
+        edges = rng.uniform(lo, hi, size=3)
+        mesh, parts = builder.build(lambda extents: edges / extents)
     elif category == "coaster":
-        mesh, parts = builder.build(target_extents=np.array([size, size, rng.uniform(*COASTER_HEIGHT)]))
+        target = np.array([size, size, rng.uniform(*COASTER_HEIGHT)])
+        mesh, parts = builder.build(lambda extents: target / extents)
     elif category == "task_bottle":
-        mesh, parts = builder.build(longest_extent=None)
-        height = size
-        widths = mesh.extents[:2] * height / mesh.extents[2]
-        widths = np.clip(widths, *TASK_BOTTLE_WIDTH)
-        mesh, parts = builder.build(target_extents=np.array([widths[0], widths[1], height]))
+        # height `size`; widths follow the bottle's proportions, clipped to the task's width limits
+        def bottle_scale(extents: np.ndarray) -> np.ndarray:
+            widths = np.clip(extents[:2] * size / extents[2], *TASK_BOTTLE_WIDTH)
+            return np.append(widths, size) / extents
+
+        mesh, parts = builder.build(bottle_scale)
     else:
-        mesh, parts = builder.build(longest_extent=size)
-    return ObjectModel(
-        name=f"{category}_{index}", category=category, mesh=mesh, source=None, convex_parts=parts
+        mesh, parts = builder.build(lambda extents: size / extents.max())
+    return (
+        np.asarray(mesh.vertices, dtype=np.float64),
+        np.asarray(mesh.faces, dtype=np.int64),
+        tuple((np.asarray(p.vertices, dtype=np.float64), np.asarray(p.faces, dtype=np.int64)) for p in parts),
     )
