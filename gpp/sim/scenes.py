@@ -76,7 +76,7 @@ class SceneConfig:
     rest_angular_speed: float = 0.1  # rad/s
     rest_displacement: float = 0.002  # m over one chunk
     drop_gap: float = 0.01  # m between the staggered objects (and above the table)
-    off_table_margin: float = 0.04  # m
+    off_table_margin: float = 0.0  # m: centres must stay over the workspace the camera sees
     max_redrops: int = 6  # per object and attempt
     scenes_per_object_set: int = 1
 
