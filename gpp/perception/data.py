@@ -12,6 +12,7 @@ import dataclasses
 import json
 import multiprocessing
 import os
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -268,13 +269,20 @@ def _config_json(config: DataConfig) -> dict:
 
 
 def generate_dataset(
-    directory: str | Path, config: DataConfig, workers: int = 1, progress: bool = True, max_attempts: int = 4
+    directory: str | Path,
+    config: DataConfig,
+    workers: int = 1,
+    progress: bool = True,
+    max_attempts: int = 4,
+    time_budget_s: float | None = None,
 ) -> Path:
     """Write config.num_shards shards into directory; shards already there are kept (resumption).
 
     workers > 1 uses a spawn process pool (workers run JAX on the CPU so that they leave an accelerator to
-    the trainer). A directory made with another config is refused.
+    the trainer). A directory made with another config is refused. time_budget_s: stop starting shards after
+    this many seconds (the running ones finish); load the result with load_dataset(..., partial=True).
     """
+    deadline = None if time_budget_s is None else time.monotonic() + time_budget_s
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     manifest = directory / "dataset.json"
@@ -302,6 +310,8 @@ def generate_dataset(
         task = bar.add_task("", total=config.num_shards, completed=config.num_shards - len(todo))
         if workers <= 1:
             for index in todo:
+                if deadline is not None and time.monotonic() > deadline:
+                    break
                 _write_shard((config, str(directory), index, attempts.get(index, 0)))
                 bar.advance(task)
             return directory
@@ -309,7 +319,9 @@ def generate_dataset(
         os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
         try:
             while todo:
-                todo = _run_pool(config, directory, todo, attempts, workers, lambda: bar.advance(task))
+                todo = _run_pool(
+                    config, directory, todo, attempts, workers, lambda: bar.advance(task), deadline
+                )
                 attempts_file.write_text(json.dumps(attempts) + "\n")
                 if any(a > max_attempts for a in attempts.values()):
                     raise GppError(
@@ -331,9 +343,10 @@ def _run_pool(
     attempts: dict[int, int],
     workers: int,
     advance: Callable[[], None],
+    deadline: float | None = None,
 ) -> list[int]:
     """Run shards todo in a process pool; if a worker dies, the shards in flight get their next attempt.
-    Returns the shards left to do."""
+    Returns the shards left to do (none once the deadline, time.monotonic(), has passed)."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
     from concurrent.futures.process import BrokenProcessPool
 
@@ -347,6 +360,10 @@ def _run_pool(
             for future in as_completed(futures):
                 done.add(future.result())
                 advance()
+                if deadline is not None and time.monotonic() > deadline:
+                    for pending in futures:
+                        pending.cancel()
+                    return []
         except BrokenProcessPool:
             left = [i for i in todo if i not in done and not _shard_path(directory, i).exists()]
             for i in left:
@@ -355,8 +372,13 @@ def _run_pool(
     return []
 
 
-def load_dataset(directory: str | Path, max_shards: int | None = None) -> dict[str, np.ndarray]:
-    """Concatenate the shards of a dataset directory (allow_pickle=False); errors name the missing file."""
+def load_dataset(
+    directory: str | Path, max_shards: int | None = None, partial: bool = False
+) -> dict[str, np.ndarray]:
+    """Concatenate the shards of a dataset directory (allow_pickle=False); errors name the missing file.
+
+    partial: skip missing shards (a generation stopped by its time budget) instead of failing.
+    """
     directory = Path(directory)
     manifest = directory / "dataset.json"
     if not manifest.is_file():
@@ -366,6 +388,8 @@ def load_dataset(directory: str | Path, max_shards: int | None = None) -> dict[s
     parts: dict[str, list[np.ndarray]] = {}
     for index in range(count):
         path = _shard_path(directory, index)
+        if not path.is_file() and partial:
+            continue
         if not path.is_file():
             raise GppError(f"dataset shard missing: {path} (resume generation to complete it)")
         try:
@@ -374,4 +398,6 @@ def load_dataset(directory: str | Path, max_shards: int | None = None) -> dict[s
                     parts.setdefault(key, []).append(shard[key])
         except (OSError, ValueError) as error:
             raise GppError(f"cannot read dataset shard {path}: {error}") from error
+    if not parts:
+        raise GppError(f"dataset {directory} has no shards yet (run the generator)")
     return {key: np.concatenate(values) for key, values in parts.items()}

@@ -36,6 +36,7 @@ class Recipe:
     segmentation_training: TrainConfig
     shape_training: TrainConfig
     uncertainty_training: TrainConfig
+    data_time_budget_s: float | None = None  # stop generating training shards after this long
 
 
 def _tiny() -> Recipe:
@@ -119,10 +120,12 @@ def run_recipe(
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     report: dict = {"recipe": recipe.name, "timings_s": {}}
     start = time.perf_counter()
-    generate_dataset(data_dir / "train", recipe.train_data, workers, progress)
     generate_dataset(data_dir / "validation", recipe.validation_data, workers, progress)
+    generate_dataset(
+        data_dir / "train", recipe.train_data, workers, progress, time_budget_s=recipe.data_time_budget_s
+    )
     report["timings_s"]["data"] = time.perf_counter() - start
-    train, val = load_dataset(data_dir / "train"), load_dataset(data_dir / "validation")
+    train, val = load_dataset(data_dir / "train", partial=True), load_dataset(data_dir / "validation")
     report["samples"] = {
         "train_scenes": len(train["seg_points"]),
         "train_segments": len(train["comp_partial"]),
@@ -140,6 +143,7 @@ def run_recipe(
         progress=bar and "segmentation",
     )
     report["timings_s"]["segmentation"] = history["seconds"]
+    report["steps"] = {"segmentation": history["steps"]}
     report["segmentation_loss"] = history["loss"]
     seg = calibrate_segmenter(seg, val["seg_points"], val["seg_ids"])
     report["segmentation_validation"], _ = segmentation_report(seg, val["seg_points"], val["seg_ids"])
@@ -154,6 +158,7 @@ def run_recipe(
         progress=bar and "completion",
     )
     report["timings_s"]["completion_shape"] = history["seconds"]
+    report["steps"]["completion_shape"] = history["steps"]
     report["completion_shape_loss"] = history["loss"]
     comp, history = train_completer(
         recipe.completion,
@@ -165,6 +170,7 @@ def run_recipe(
         progress=bar and "completion",
     )
     report["timings_s"]["completion_uncertainty"] = history["seconds"]
+    report["steps"]["completion_uncertainty"] = history["steps"]
     report["completion_uncertainty_loss"] = history["loss"]
     comp = calibrate_completer(comp, val["comp_partial"], val["comp_gt"])
     report["completion_validation"], _ = completion_report(comp, val["comp_partial"], val["comp_gt"])

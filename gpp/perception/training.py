@@ -46,6 +46,7 @@ class TrainConfig:
     warmup_steps: int = 100
     weight_decay: float = 0.0
     seed: int = 0
+    max_seconds: float | None = None  # stop early (between calls) once training took this long
 
 
 @struct.dataclass
@@ -147,7 +148,10 @@ def _fit(
     )
     with Progress(*columns, disable=progress is None) as bar:
         task = bar.add_task(progress or "", total=config.steps, loss=float("nan"))
+        start = time.perf_counter()
         for length in calls:
+            if config.max_seconds is not None and time.perf_counter() - start > config.max_seconds:
+                break
             train_state, loss = run(train_state, data, length)
             history.append(float(loss))
             bar.update(task, advance=length, loss=history[-1])
@@ -183,7 +187,11 @@ def train_segmenter(
     ts, history = _fit(
         ts, loss_fn, tx, (points.astype(np.float32), ids.astype(np.int32)), augment, config, progress
     )
-    return params.replace(state=ts.state), {"loss": history, "seconds": time.perf_counter() - start}
+    return params.replace(state=ts.state), {
+        "loss": history,
+        "seconds": time.perf_counter() - start,
+        "steps": int(ts.step),
+    }
 
 
 def _is_uncertainty(path: tuple) -> bool:
@@ -239,7 +247,11 @@ def train_completer(
         config,
         progress and f"{progress} ({stage})",
     )
-    return params.replace(state=ts.state), {"loss": history, "seconds": time.perf_counter() - start}
+    return params.replace(state=ts.state), {
+        "loss": history,
+        "seconds": time.perf_counter() - start,
+        "steps": int(ts.step),
+    }
 
 
 def batched_apply(fn: Callable, params, inputs: np.ndarray, batch_size: int = 64) -> list:
