@@ -39,7 +39,7 @@ class DataConfig:
     max_objects: int = 6  # objects per generated scene before removals (K of the task)
     num_points: int = 2048  # scene cloud resampled for segmentation (reference code)
     partial_points: int = 1024  # segment resampled for completion (reference code)
-    gt_points: int = 3072  # ground-truth cloud resampled (labels "within beta" need a dense reference)
+    gt_points: int = 4096  # ground-truth cloud resampled (labels "within beta" need a dense reference)
     min_segment_points: int = 40  # visible points below which an object gives no completion sample
     seed: int = 0
 

@@ -130,3 +130,54 @@ def calibrate_completer(params: CompleterParams, partial: np.ndarray, gt: np.nda
     return params.replace(
         config=dataclasses.replace(params.config, calibration_scale=scale, calibration_bias=bias)
     )
+
+
+def inference_speed(
+    segmenter: SegmenterParams,
+    completer: CompleterParams,
+    batch_sizes: tuple[int, ...] = (1, 64),
+    repeats: int = 5,
+    seed: int = 0,
+) -> list[dict]:
+    """Throughput of jitted batched inference (scenes segmented/s, segments completed/s) at each batch
+    size, beside the plain reference: the same number of inputs as batch-1 calls in a Python loop.
+    Inputs are random clouds of the networks' input sizes (speed does not depend on the values)."""
+    import time
+
+    import jax.numpy as jnp
+
+    from gpp.perception.completion import complete
+    from gpp.perception.segmentation import segment
+
+    rng = np.random.default_rng(seed)
+    rows = []
+    for name, fn, params, n_points in (
+        ("segmentation (scenes/s)", segment, segmenter, segmenter.config.num_points),
+        ("completion (segments/s)", complete, completer, completer.config.num_points_in),
+    ):
+        batched = jax.jit(jax.vmap(fn, in_axes=(None, 0)))
+        single = jax.jit(fn)
+        for batch in batch_sizes:
+            inputs = jnp.asarray(rng.uniform(-0.1, 0.1, (batch, n_points, 3)).astype(np.float32))
+            jax.block_until_ready(batched(params, inputs))
+            jax.block_until_ready(single(params, inputs[0]))
+            start = time.perf_counter()
+            for _ in range(repeats):
+                jax.block_until_ready(batched(params, inputs))
+            fast = batch * repeats / (time.perf_counter() - start)
+            start = time.perf_counter()
+            for _ in range(repeats):
+                for b in range(batch):
+                    jax.block_until_ready(single(params, inputs[b]))
+            plain = batch * repeats / (time.perf_counter() - start)
+            rows.append(
+                {
+                    "network": name,
+                    "batch": batch,
+                    "per_s": fast,
+                    "reference_loop_per_s": plain,
+                    "ratio": fast / plain,
+                    "device": jax.devices()[0].device_kind,
+                }
+            )
+    return rows
