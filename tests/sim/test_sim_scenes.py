@@ -1,0 +1,108 @@
+"""Scenes: settled at rest over the workspace without interpenetration; deterministic; files round-trip."""
+
+import json
+
+import numpy as np
+import pytest
+import trimesh
+
+from gpp import frames
+from gpp.errors import GppError
+from gpp.sim import physics as P
+from gpp.sim import scenes as S
+from sim.helpers import primitive_pool, surface_samples
+
+
+@pytest.fixture(scope="module")
+def packing_scenes():
+    return S.make_scenes("packing", primitive_pool(), 3, seed=7)
+
+
+def _max_penetration(scene: S.Scene) -> float:
+    """Deepest point of any object inside another object or below the table [m]."""
+    worst = 0.0
+    posed = scene.posed_meshes()
+    for i, obj in enumerate(scene.objects):
+        points = surface_samples(obj, scene.world_from_obj[i], 400, seed=i)
+        worst = max(worst, float(frames.TABLE_Z - points[:, 2].min()))
+        for j, other in enumerate(posed):
+            if i != j:
+                worst = max(worst, float(trimesh.proximity.signed_distance(other, points).max()))
+    return worst
+
+
+def test_settled_scenes_rest_inside_workspace_without_interpenetration(packing_scenes):
+    assert len(packing_scenes) == 3
+    for scene in packing_scenes:
+        assert scene.task == "packing" and len(scene.objects) == 6 and len(scene.fixtures) == 5
+        x, y = scene.world_from_obj[:, 0, 3], scene.world_from_obj[:, 1, 3]
+        assert np.all((x >= frames.WORKSPACE_X[0]) & (x <= frames.WORKSPACE_X[1]))
+        assert np.all((y >= frames.WORKSPACE_Y[0]) & (y <= frames.WORKSPACE_Y[1]))
+        assert _max_penetration(scene) < 0.002
+        # at rest: another half second of physics moves nothing
+        world, qpos = S.scene_world(scene)
+        q, v = P.simulate(
+            world.model, qpos[None], np.zeros((1, world.model.nv)), 125, P.PhysicsConfig("mujoco")
+        )
+        moved = np.linalg.norm(world.poses_from_qpos(q)[0, :, :3, 3] - scene.world_from_obj[:, :3, 3], axis=1)
+        assert moved.max() < 0.003
+    assert not np.allclose(packing_scenes[0].world_from_obj, packing_scenes[1].world_from_obj)
+
+
+def test_deterministic_from_seed(packing_scenes):
+    again = S.make_scenes("packing", primitive_pool(), 1, seed=7)[0]
+    assert [o.name for o in again.objects] == [o.name for o in packing_scenes[0].objects]
+    assert np.allclose(again.world_from_obj, packing_scenes[0].world_from_obj)
+
+
+def test_generated_objects_and_coasters():
+    (scene,) = S.make_scenes("bottles", "test1", 1, seed=1)
+    assert [o.category for o in scene.objects] == ["task_bottle", "task_bottle"]
+    assert [f.shape for f in scene.fixtures] == ["cylinder", "cylinder"]
+    assert _max_penetration(scene) < 0.002
+
+
+def test_save_load_round_trip(packing_scenes, tmp_path):
+    scene = packing_scenes[0]
+    S.save_scene(scene, tmp_path / "s")
+    data = json.loads((tmp_path / "s" / "scene.json").read_text())
+    assert data["camera"]["focal_px"] == 220.0 and len(data["camera"]["views"]) == 2
+    loaded = S.load_scene(tmp_path / "s")
+    assert loaded.task == "packing" and loaded.seed == scene.seed
+    assert np.allclose(loaded.world_from_obj, scene.world_from_obj, atol=1e-12)
+    for a, b in zip(loaded.objects, scene.objects, strict=True):
+        assert a.name == b.name and a.category == b.category
+        assert np.allclose(a.mesh.vertices, b.mesh.vertices, atol=1e-8)
+        assert len(a.convex_parts) == len(b.convex_parts)
+    assert [f.to_json() for f in loaded.fixtures] == [f.to_json() for f in scene.fixtures]
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda d: "{not json", "not valid JSON"),
+        (lambda d: json.dumps({**d, "format": "other"}), "not a gpp scene file"),
+        (lambda d: json.dumps({**d, "task": "stacking"}), "valid tasks"),
+        (
+            lambda d: json.dumps({**d, "objects": [{**d["objects"][0], "world_from_obj": [[1, 0], [0, 1]]}]}),
+            "4x4",
+        ),
+        (
+            lambda d: json.dumps({**d, "objects": [{**d["objects"][0], "mesh": "meshes/missing.obj"}]}),
+            "does not exist",
+        ),
+        (
+            lambda d: json.dumps(
+                {**d, "objects": [{k: v for k, v in d["objects"][0].items() if k != "name"}]}
+            ),
+            "missing field 'name'",
+        ),
+    ],
+)
+def test_malformed_scene_files(packing_scenes, tmp_path, mutate, message):
+    path = S.save_scene(packing_scenes[0], tmp_path / "s")
+    path.write_text(mutate(json.loads(path.read_text())))
+    with pytest.raises(GppError, match=message):
+        S.load_scene(tmp_path / "s")
+    with pytest.raises(GppError, match="no scene file"):
+        S.load_scene(tmp_path / "nowhere")
