@@ -26,6 +26,8 @@ class Args:
     """Generator seed of the set (the same seed always gives the same objects)."""
     categories: tuple[str, ...] = ()
     """Only these categories of the split (default: all)."""
+    per_category: int = 0
+    """Only the first N instances of each category (0: all), for quick previews."""
     gallery: bool = True
     """Draw gallery.png."""
     columns: int = 10
@@ -42,7 +44,19 @@ def run(args: Args) -> int:
         raise GppError("give exactly one of --split NAME or --objects DIR")
     if args.columns < 1:
         raise GppError(f"--columns must be >= 1, got {args.columns}")
+    if args.per_category < 0:
+        raise GppError(f"--per-category must be >= 0, got {args.per_category}")
     categories = list(args.categories) or None
+    # resolve names and load folders first, so that bad input fails before any output is made
+    if args.objects is not None:
+        loaded = load_object_set(objects_dir=args.objects, categories=categories)
+        if args.per_category:
+            loaded = loaded[: args.per_category]
+    else:
+        chosen = members(args.split, categories)
+        if args.per_category:
+            first = {c: min(i for d, i in chosen if d == c) for c, _ in chosen}
+            chosen = [(c, i) for c, i in chosen if i - first[c] < args.per_category]
     args.out.mkdir(parents=True, exist_ok=True)
     columns = (
         TextColumn("{task.description}"),
@@ -52,18 +66,15 @@ def run(args: Args) -> int:
     )
     with Progress(*columns) as progress:
         if args.split is not None:
-            total = len(members(args.split, categories))
-            task = progress.add_task(f"generating {args.split}", total=total)
+            task = progress.add_task(f"generating {args.split}", total=len(chosen))
             from gpp.objects.generators import generate
 
             objects = []
-            for category, index in members(args.split, categories):
+            for category, index in chosen:
                 objects.append(generate(category, index, args.seed))
                 progress.advance(task)
         else:
-            task = progress.add_task(f"loading {args.objects}", total=1)
-            objects = load_object_set(objects_dir=args.objects, categories=categories)
-            progress.advance(task)
+            objects = loaded
         write = progress.add_task("writing meshes", total=len(objects))
         summary = []
         for obj in objects:
