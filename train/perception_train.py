@@ -23,6 +23,8 @@ class Args:
     data_dir: Path = Path("data/perception")  # shards; an interrupted run resumes from here
     out: Path = Path("assets/weights")  # checkpoints: OUT/segmentation/<task>, OUT/completion/<task>
     workers: int = 1  # data generation processes
+    source: str | None = None  # override the recipe's data source (sim or synthetic)
+    data_time_budget_s: float | None = None  # override the recipe's data generation budget
     train_shards: int | None = None  # override the recipe's number of training shards
     segmentation_steps: int | None = None
     shape_steps: int | None = None
@@ -31,6 +33,14 @@ class Args:
 
 def main(args: Args) -> int:
     recipe = get_recipe(args.recipe)
+    if args.source is not None:
+        recipe = dataclasses.replace(
+            recipe,
+            train_data=dataclasses.replace(recipe.train_data, source=args.source),
+            validation_data=dataclasses.replace(recipe.validation_data, source=args.source),
+        )
+    if args.data_time_budget_s is not None:
+        recipe = dataclasses.replace(recipe, data_time_budget_s=args.data_time_budget_s)
     if args.train_shards is not None:
         recipe = dataclasses.replace(
             recipe, train_data=dataclasses.replace(recipe.train_data, num_shards=args.train_shards)

@@ -154,7 +154,10 @@ def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[Sc
     objects = load_object_set(config.split)
     gt_cache: dict[str, np.ndarray] = {}
     while True:
-        scenes = make_scenes(config.task, objects, config.scenes_per_shard, int(rng.integers(2**31)))
+        try:
+            scenes = make_scenes(config.task, objects, 1, int(rng.integers(2**31)))
+        except RuntimeError:  # a scene that never came to rest: draw another one
+            continue
         for scene in scenes:
             order = rng.permutation(len(scene.objects))
             subscenes = []

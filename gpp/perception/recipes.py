@@ -54,7 +54,7 @@ def _tiny() -> Recipe:
     return Recipe(
         name="tiny",
         segmentation=SegmentationConfig(
-            num_slots=3,
+            num_slots=6,
             num_points=256,
             k_neighbours=8,
             edge_widths=(16,),
@@ -79,16 +79,18 @@ def _tiny() -> Recipe:
 
 
 def _full() -> Recipe:
-    data = DataConfig(source="sim", split="train", task="packing", num_shards=96, scenes_per_shard=16)
+    """The shipped models: one GPU job of under 10 minutes (time budgets below, steps as upper bounds)."""
+    data = DataConfig(source="sim", split="train", task="packing", num_shards=256, scenes_per_shard=8)
     return Recipe(
         name="full",
         segmentation=SegmentationConfig.for_task("packing"),
         completion=CompletionConfig.for_task("packing"),
         train_data=data,
-        validation_data=dataclasses.replace(data, num_shards=8, seed=1),
-        segmentation_training=TrainConfig(steps=6000, batch_size=32, steps_per_call=200),
-        shape_training=TrainConfig(steps=8000, batch_size=32, steps_per_call=200),
-        uncertainty_training=TrainConfig(steps=3000, batch_size=32, steps_per_call=200),
+        validation_data=dataclasses.replace(data, num_shards=16, seed=1),
+        segmentation_training=TrainConfig(steps=12000, batch_size=32, steps_per_call=100, max_seconds=125.0),
+        shape_training=TrainConfig(steps=16000, batch_size=32, steps_per_call=100, max_seconds=110.0),
+        uncertainty_training=TrainConfig(steps=6000, batch_size=32, steps_per_call=100, max_seconds=35.0),
+        data_time_budget_s=130.0,
     )
 
 
@@ -148,6 +150,22 @@ def run_recipe(
     seg = calibrate_segmenter(seg, val["seg_points"], val["seg_ids"])
     report["segmentation_validation"], _ = segmentation_report(seg, val["seg_points"], val["seg_ids"])
     log(f"segmentation: {history['seconds']:.0f} s, validation {report['segmentation_validation']}")
+    # Saved at once, so that a job stopped during completion training keeps the segmenter.
+    metadata = {
+        "recipe": recipe.name,
+        "train_data": dataclasses.asdict(recipe.train_data),
+        "samples": report["samples"],
+    }
+    save_checkpoint(
+        out_dir / "segmentation" / recipe.segmentation.task,
+        seg,
+        {
+            **metadata,
+            "training": dataclasses.asdict(recipe.segmentation_training),
+            "validation": report["segmentation_validation"],
+        },
+    )
+    _write_report(out_dir, recipe, report)
 
     comp, history = train_completer(
         recipe.completion,
@@ -176,20 +194,6 @@ def run_recipe(
     report["completion_validation"], _ = completion_report(comp, val["comp_partial"], val["comp_gt"])
     log(f"completion: validation {report['completion_validation']}")
 
-    metadata = {
-        "recipe": recipe.name,
-        "train_data": dataclasses.asdict(recipe.train_data),
-        "samples": report["samples"],
-    }
-    save_checkpoint(
-        out_dir / "segmentation" / recipe.segmentation.task,
-        seg,
-        {
-            **metadata,
-            "training": dataclasses.asdict(recipe.segmentation_training),
-            "validation": report["segmentation_validation"],
-        },
-    )
     save_checkpoint(
         out_dir / "completion" / recipe.completion.task,
         comp,
@@ -203,10 +207,15 @@ def run_recipe(
         },
     )
     report["timings_s"]["total"] = time.perf_counter() - start
+    _write_report(out_dir, recipe, report)
+    return report
+
+
+def _write_report(out_dir: Path, recipe: Recipe, report: dict) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / f"training_{recipe.name}.json").write_text(
         json.dumps(report, indent=2, default=_jsonable) + "\n"
     )
-    return report
 
 
 def _jsonable(value):

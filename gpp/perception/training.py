@@ -18,6 +18,7 @@ import numpy as np
 import optax
 from flax import nnx, struct
 
+from gpp.errors import GppError
 from gpp.perception.completion import (
     CompleterParams,
     CompletionConfig,
@@ -60,17 +61,23 @@ class TrainState:
 
 
 def make_optimizer(config: TrainConfig) -> optax.GradientTransformation:
-    """Adam(W) with linear warm-up and cosine decay to 1 % of the peak rate, gradient clipping at norm 1."""
-    schedule = optax.warmup_cosine_decay_schedule(
-        0.0,
-        config.learning_rate,
-        min(config.warmup_steps, max(config.steps - 1, 1)),
-        max(config.steps, 2),
-        end_value=0.01 * config.learning_rate,
-    )
-    return optax.chain(
-        optax.clip_by_global_norm(1.0), optax.adamw(schedule, weight_decay=config.weight_decay)
-    )
+    """Adam direction with gradient clipping at norm 1 (and decoupled weight decay); the learning rate is
+    applied outside (see learning_rate), so that the schedule can follow wall-clock progress."""
+    parts = [optax.clip_by_global_norm(1.0), optax.scale_by_adam()]
+    if config.weight_decay:
+        parts.append(optax.add_decayed_weights(config.weight_decay))
+    return optax.chain(*parts)
+
+
+def learning_rate(config: TrainConfig, steps_done: int, seconds: float) -> float:
+    """Linear warm-up over warmup_steps, then cosine decay to 1 % of the peak over the run's progress,
+    progress = max(steps_done / steps, seconds / max_seconds): a run with a time budget still anneals."""
+    progress = steps_done / max(config.steps, 1)
+    if config.max_seconds:
+        progress = max(progress, seconds / config.max_seconds)
+    warm = min(1.0, (steps_done + 1) / max(config.warmup_steps, 1))
+    cosine = 0.5 * (1.0 + np.cos(np.pi * min(progress, 1.0)))
+    return float(config.learning_rate * warm * (0.01 + 0.99 * cosine))
 
 
 def _frozen(
@@ -115,17 +122,19 @@ def _fit(
     progress: str | None,
 ) -> tuple[TrainState, list[float]]:
     """Run config.steps optimiser steps of loss_fn(state, *batch) over the device arrays (leading axis =
-    sample), config.steps_per_call at a time. Returns the final state and the mean loss of every call."""
+    sample), config.steps_per_call at a time (fewer when config.max_seconds runs out first). Returns the
+    final state and the mean loss of every call."""
     num_samples = arrays[0].shape[0]
 
     @partial(jax.jit, static_argnums=2)
-    def run(ts: TrainState, data: tuple, length: int) -> tuple[TrainState, jax.Array]:
+    def run(ts: TrainState, data: tuple, length: int, rate: jax.Array) -> tuple[TrainState, jax.Array]:
         def one_step(ts: TrainState, _):
             key, pick, aug = jax.random.split(ts.key, 3)
             idx = jax.random.randint(pick, (config.batch_size,), 0, num_samples)
             batch = augment(tuple(a[idx] for a in data), jax.random.split(aug, config.batch_size))
             loss, grads = jax.value_and_grad(loss_fn)(ts.state, *batch)
             updates, opt_state = tx.update(grads, ts.opt_state, ts.state)
+            updates = jax.tree.map(lambda u: -rate * u, updates)
             return TrainState(optax.apply_updates(ts.state, updates), opt_state, key, ts.step + 1), loss
 
         ts, losses = jax.lax.scan(one_step, ts, None, length=length)
@@ -149,10 +158,14 @@ def _fit(
     with Progress(*columns, disable=progress is None) as bar:
         task = bar.add_task(progress or "", total=config.steps, loss=float("nan"))
         start = time.perf_counter()
+        done = 0
         for length in calls:
-            if config.max_seconds is not None and time.perf_counter() - start > config.max_seconds:
+            elapsed = time.perf_counter() - start
+            if config.max_seconds is not None and elapsed > config.max_seconds:
                 break
-            train_state, loss = run(train_state, data, length)
+            rate = jnp.float32(learning_rate(config, done, elapsed))
+            train_state, loss = run(train_state, data, length, rate)
+            done += length
             history.append(float(loss))
             bar.update(task, advance=length, loss=history[-1])
     return train_state, history
@@ -168,6 +181,11 @@ def train_segmenter(
 ) -> tuple[SegmenterParams, dict]:
     """Train the segmentation network on scenes points (S, N, 3) world [m] with gt ids (S, N) int
     (object index 0..K-1, -1 background). Returns the params and {"loss": per-call means, "seconds"}."""
+    if int(ids.max(initial=-1)) >= model_config.num_slots:
+        raise GppError(
+            f"scenes hold up to {int(ids.max()) + 1} objects but the network has "
+            f"{model_config.num_slots} slots"
+        )
     params = init or init_segmenter(model_config, config.seed)
     graphdef = params.graphdef
 
