@@ -1,0 +1,235 @@
+"""MC cost (Section V-B): M shape samples of the object; g = #antipodal / M, p = #stable / M.
+
+A shape sample (a) resamples the segmentation of uncertain points and (b) moves every completed point by
+an offset ~ N(0, sigma_i^2) along a uniformly random direction, sigma_i = beta / (sqrt(2) erfinv(Ubar_i))
+(Eq. 11), Ubar clipped >= 1e-3. The reference code reruns the completion network on each resampled
+segmentation; here a completed point is dropped from the sample when its nearest segmented point is
+resampled to another object (probability 1 - U_i for points with U_i below the threshold), so that all
+M samples come from one batched call. Sample normals: the nominal normal turned by the rotation between
+the nominal and the sample's local PCA plane (exact at zero noise).
+
+The grasp kernel gathers, once per grasp, the C nominal points nearest the closing region and the K
+candidates nearest each finger, and tests only those across the M samples (G x M tests in one batch).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax.scipy.special import erfinv
+
+from gpp.costs.inputs import ObjectCloud, Uncertainties
+from gpp.geometry.antipodal import (
+    DEFAULT_ANTIPODAL,
+    AntipodalConfig,
+    _inside,
+    contacts_and_pairs,
+    hand_columns,
+)
+from gpp.geometry.cloud import knn_indices, orient_like
+from gpp.geometry.placements import stable_resting
+
+_FAR = 1.0e3
+
+
+@dataclasses.dataclass(frozen=True)
+class MCConfig:
+    """MC cost parameters."""
+
+    n_samples: int = 50  # M; reference code
+    beta: float = 0.006  # m; completion tolerance (packing/canonical 0.006, bottles 0.007, blocks 0.005)
+    segmentation_threshold: float = (
+        0.80  # resample points with U below this (packing 0.80, canonical 0.75, bottles 0.85)
+    )
+    completion_prob_floor: float = 1e-3  # Ubar clipped from below before Eq. 11; reference code
+    normal_neighbours: int = 16  # k of the PCA normal of each sample
+    neighbour_radius_factor: float = (
+        3.0  # sample neighbours farther than this x nominal k-NN radius are ignored
+    )
+    candidates: int = 64  # C nominal points per grasp tested across the samples
+    pool: int = 16  # K contact candidates per finger tested on every sample
+    pool_preselect: int = 32  # nearest points per finger ranked on the nominal cloud to choose the pool
+    place_tolerance: float = 0.004  # m, contact tolerance of the stability test; reference code
+
+
+DEFAULT_MC = MCConfig()
+
+
+class ShapeSamples(NamedTuple):
+    """M shape samples of one object: points, normals (M, N, 3) float32 [m]; mask (M, N) bool."""
+
+    points: jnp.ndarray
+    normals: jnp.ndarray
+    mask: jnp.ndarray
+
+
+def completion_sigma(completion_prob: jnp.ndarray, beta: float, floor: float = 1e-3) -> jnp.ndarray:
+    """Eq. 11: sigma_i [m] = beta / (sqrt(2) erfinv(Ubar_i)), Ubar clipped to [floor, 1] (Ubar = 1 -> 0)."""
+    ubar = jnp.clip(completion_prob, floor, 1.0)
+    return beta / (math.sqrt(2.0) * erfinv(ubar))
+
+
+def _rotate_between(vector: jnp.ndarray, a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
+    """Apply to (N, 3) `vector` the minimal rotation taking unit a to unit b (rows; a . b > -1)."""
+    v = jnp.cross(a, b)
+    c = jnp.sum(a * b, axis=-1, keepdims=True)
+    return vector * c + jnp.cross(v, vector) + v * jnp.sum(v * vector, axis=-1, keepdims=True) / (1.0 + c)
+
+
+def _masked_pca_normal(points: jnp.ndarray, neighbours: jnp.ndarray, weight: jnp.ndarray) -> jnp.ndarray:
+    """(N, 3) points, (N, k) neighbour indices, (N, k) weights -> (N, 3) smallest-variance axes."""
+    nbr = points[neighbours]
+    w = weight[..., None]
+    mean = jnp.sum(nbr * w, axis=1, keepdims=True) / jnp.maximum(jnp.sum(w, axis=1, keepdims=True), 1.0)
+    centred = (nbr - mean) * w
+    cov = jnp.einsum("nki,nkj->nij", centred, nbr - mean)
+    return jnp.linalg.eigh(cov)[1][:, :, 0]
+
+
+def sample_shapes(
+    key: jax.Array, cloud: ObjectCloud, uncertainties: Uncertainties, config: MCConfig = DEFAULT_MC
+) -> ShapeSamples:
+    """Draw `config.n_samples` shape samples of one object (pure JAX; jit at the caller)."""
+    n = cloud.points.shape[0]
+    k = min(config.normal_neighbours, n)
+    neighbours = knn_indices(cloud.points, cloud.mask, k)
+    nbr_valid = cloud.mask[neighbours]
+    nominal_pca = orient_like(
+        _masked_pca_normal(cloud.points, neighbours, nbr_valid.astype(jnp.float32)), cloud.normals
+    )
+    spread = jnp.sqrt(jnp.sum((cloud.points[neighbours] - cloud.points[:, None, :]) ** 2, axis=-1))
+    radius = config.neighbour_radius_factor * jnp.max(jnp.where(nbr_valid, spread, 0.0), axis=1) + 1e-6
+    sigma = completion_sigma(uncertainties.completion, config.beta, config.completion_prob_floor)
+
+    def one(sample_key):
+        k_dir, k_len, k_seg = jax.random.split(sample_key, 3)
+        direction = jax.random.normal(k_dir, (n, 3))
+        direction = direction / jnp.maximum(jnp.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
+        offset = sigma * jax.random.normal(k_len, (n,))
+        points = cloud.points + direction * offset[:, None]
+        uncertain = uncertainties.segmentation < config.segmentation_threshold
+        keep = cloud.mask & (~uncertain | (jax.random.uniform(k_seg, (n,)) < uncertainties.segmentation))
+        dist = jnp.sqrt(jnp.sum((points[neighbours] - points[:, None, :]) ** 2, axis=-1))
+        weight = (keep[neighbours] & (dist <= radius[:, None])).astype(jnp.float32)
+        pca = orient_like(_masked_pca_normal(points, neighbours, weight), nominal_pca)
+        normals = _rotate_between(cloud.normals, nominal_pca, pca)
+        normals = normals / jnp.maximum(jnp.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
+        return points, normals, keep
+
+    points, normals, mask = jax.vmap(one)(jax.random.split(key, config.n_samples))
+    return ShapeSamples(points, normals, mask)
+
+
+def nominal_samples(cloud: ObjectCloud, n_samples: int) -> ShapeSamples:
+    """M copies of the nominal cloud (what sampling with zero uncertainty yields)."""
+    tile = lambda a: jnp.broadcast_to(a, (n_samples,) + a.shape)  # noqa: E731
+    return ShapeSamples(tile(cloud.points), tile(cloud.normals), tile(cloud.mask))
+
+
+def _box_distance(cols, half_extents) -> jnp.ndarray:
+    d = [jnp.maximum(jnp.abs(c) - h, 0.0) for c, h in zip(cols, half_extents, strict=False)]
+    return d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+
+
+def _rank_pools(
+    pose, cloud: ObjectCloud, left_wide, right_wide, y_min, y_max, k: int, antipodal: AntipodalConfig
+):
+    """Choose the K pool points per finger out of the wider preselection: points in a nominal antipodal
+    pair first (so zero noise reproduces the deterministic test exactly), then by their best cone margin.
+    Returns (K,), (K,) indices into the cloud."""
+    lp = hand_columns(pose, jnp.take(cloud.points, left_wide, axis=0, mode="clip"))
+    ln = hand_columns(pose, jnp.take(cloud.normals, left_wide, axis=0, mode="clip"), translate=False)
+    rp = hand_columns(pose, jnp.take(cloud.points, right_wide, axis=0, mode="clip"))
+    rn = hand_columns(pose, jnp.take(cloud.normals, right_wide, axis=0, mode="clip"), translate=False)
+    lm = jnp.take(cloud.mask, left_wide, mode="clip") & _inside(lp, antipodal.half_extents)
+    rm = jnp.take(cloud.mask, right_wide, mode="clip") & _inside(rp, antipodal.half_extents)
+    left_contact = lm & (lp[1] <= y_min + antipodal.contact_width)
+    right_contact = rm & (rp[1] >= y_max - antipodal.contact_width)
+    d = [a[:, None] - b[None, :] for a, b in zip(lp, rp, strict=False)]
+    length = jnp.maximum(jnp.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]), 1e-9)
+    cos_l = (d[0] * ln[0][:, None] + d[1] * ln[1][:, None] + d[2] * ln[2][:, None]) / length
+    cos_r = -(d[0] * rn[0][None, :] + d[1] * rn[1][None, :] + d[2] * rn[2][None, :]) / length
+    margin = jnp.minimum(cos_l, cos_r)
+    passing = left_contact[:, None] & right_contact[None, :] & (margin >= antipodal.cos_theta)
+    score = jnp.where(passing, 2.0 + margin, margin)
+    left_key = jnp.where(lm, jnp.max(score, axis=1), -_FAR)
+    right_key = jnp.where(rm, jnp.max(score, axis=0), -_FAR)
+    left_pool = jnp.take(left_wide, jax.lax.top_k(left_key, k)[1], mode="clip")
+    right_pool = jnp.take(right_wide, jax.lax.top_k(right_key, k)[1], mode="clip")
+    return left_pool, right_pool
+
+
+def mc_grasp_counts(
+    cloud: ObjectCloud,
+    samples: ShapeSamples,
+    world_from_hand: jnp.ndarray,
+    antipodal: AntipodalConfig = DEFAULT_ANTIPODAL,
+    config: MCConfig = DEFAULT_MC,
+) -> jnp.ndarray:
+    """(G, 4, 4) grasps x M samples -> (G,) int32 number of samples on which each grasp is antipodal."""
+    n = cloud.points.shape[0]
+    c = min(config.candidates, n)
+    k_wide = min(config.pool_preselect, c)
+    k = min(config.pool, k_wide)
+
+    def per_grasp(pose):
+        cols = hand_columns(pose, cloud.points)
+        # Candidates: the points near the region and near its extreme y planes, where contacts form (the
+        # interior between the fingers cannot become a contact and would crowd a fixed-size set); the pool
+        # of each finger is the K points nearest its contact plane.
+        inside = cloud.mask & _inside(cols, antipodal.half_extents)
+        y_min = jnp.min(jnp.where(inside, cols[1], _FAR))
+        y_max = jnp.max(jnp.where(inside, cols[1], -_FAR))
+        box = jnp.sqrt(_box_distance(cols, antipodal.half_extents))
+        to_left, to_right = jnp.abs(cols[1] - y_min), jnp.abs(y_max - cols[1])
+        valid = cloud.mask & jnp.any(inside)
+        cand = jax.lax.top_k(-jnp.where(valid, box + jnp.minimum(to_left, to_right), _FAR), c)[1]
+        left_wide = jax.lax.top_k(-jnp.where(valid, box + to_left, _FAR), k_wide)[1]
+        right_wide = jax.lax.top_k(-jnp.where(valid, box + to_right, _FAR), k_wide)[1]
+        left_pool, right_pool = _rank_pools(pose, cloud, left_wide, right_wide, y_min, y_max, k, antipodal)
+
+        def gather(idx):
+            p = jnp.take(samples.points, idx, axis=1, mode="clip")
+            nn = jnp.take(samples.normals, idx, axis=1, mode="clip")
+            m = jnp.take(samples.mask, idx, axis=1, mode="clip")
+            return p, nn, m
+
+        cand_p, _, cand_m = gather(cand)
+        left_g, right_g = gather(left_pool), gather(right_pool)
+
+        def per_sample(cp, cm, lp, ln, lm, rp, rn, rm):
+            ccols = hand_columns(pose, cp)
+            inside = cm & _inside(ccols, antipodal.half_extents)
+            y_min = jnp.min(jnp.where(inside, ccols[1], _FAR))
+            y_max = jnp.max(jnp.where(inside, ccols[1], -_FAR))
+            left = (hand_columns(pose, lp), hand_columns(pose, ln, translate=False), lm)
+            right = (hand_columns(pose, rp), hand_columns(pose, rn, translate=False), rm)
+            return contacts_and_pairs(left, right, y_min, y_max, antipodal)[0] & jnp.any(inside)
+
+        ok = jax.vmap(per_sample)(cand_p, cand_m, *left_g, *right_g)
+        return jnp.sum(ok.astype(jnp.int32))
+
+    return jax.vmap(per_grasp)(world_from_hand)
+
+
+def mc_place_counts(
+    samples: ShapeSamples, placed_from_cloud: jnp.ndarray, config: MCConfig = DEFAULT_MC
+) -> jnp.ndarray:
+    """(P, 4, 4) placements x M samples -> (P,) int32 number of samples resting stably there."""
+
+    def per_place(pose):
+        stable = jax.vmap(lambda p, m: stable_resting(p, m, pose, config.place_tolerance))(
+            samples.points, samples.mask
+        )
+        return jnp.sum(stable.astype(jnp.int32))
+
+    return jax.vmap(per_place)(placed_from_cloud)
+
+
+def laplace_probability(count: jnp.ndarray, n_samples: int) -> jnp.ndarray:
+    """(1 + count) / (1 + M): the reference code's estimate, whose cost 0.5 log((1 + M) / (1 + count))."""
+    return (1.0 + count.astype(jnp.float32)) / (1.0 + n_samples)

@@ -1,0 +1,194 @@
+"""The batched scorer the regrasp planner calls: all G grasps and all P places of one object, one preset,
+one jitted call (MC: the shape samples and the G x M antipodal and P x M stability tests included).
+
+    scores = score_grasps_and_places("mc", cloud, uncertainties, world_from_hand, placed_from_cloud,
+                                     support_triangles, key=jax.random.key(0))
+    scores.grasp_costs  # (G,) per-occurrence cost: 0.5 * w2 * -log g (added at both steps using the grasp)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gpp.costs.cu import cu_grasp_probability, cu_place_probability
+from gpp.costs.gq import DEFAULT_GQ, GQConfig, gq_probability
+from gpp.costs.inputs import ObjectCloud, Uncertainties
+from gpp.costs.mc import (
+    DEFAULT_MC,
+    MCConfig,
+    ShapeSamples,
+    laplace_probability,
+    mc_grasp_counts,
+    mc_place_counts,
+    sample_shapes,
+)
+from gpp.costs.presets import CostPreset, get_preset
+from gpp.costs.sp import SPModels, sp_grasp_probability, sp_place_probability
+from gpp.errors import GppError
+from gpp.geometry.antipodal import DEFAULT_ANTIPODAL, AntipodalConfig, antipodal_batch
+
+
+@dataclasses.dataclass(frozen=True)
+class CostConfig:
+    """Parameters of every estimator."""
+
+    antipodal: AntipodalConfig = DEFAULT_ANTIPODAL
+    gq: GQConfig = DEFAULT_GQ
+    mc: MCConfig = DEFAULT_MC
+    probability_floor: float = 1e-6  # probabilities are clipped to >= this before the log
+
+
+DEFAULT_COSTS = CostConfig()
+
+
+class Scores(NamedTuple):
+    """grasp_costs (G,), place_costs (P,): per-occurrence costs (each enters a plan twice, see presets);
+    grasp_probs (G,), place_probs (P,): the estimated g_i, p_i (products over the preset's estimators;
+    1 where the preset has no such term)."""
+
+    grasp_costs: jnp.ndarray
+    place_costs: jnp.ndarray
+    grasp_probs: jnp.ndarray
+    place_probs: jnp.ndarray
+
+
+def _grasp_probs(estimator, cloud, uncertainties, poses, samples, sp_grasp, sp_params, config: CostConfig):
+    if estimator in ("gq", "cu"):
+        result = antipodal_batch(cloud.points, cloud.normals, cloud.mask, poses, config.antipodal)
+        if estimator == "gq":
+            return gq_probability(result, config.gq)
+        return cu_grasp_probability(result, uncertainties)
+    if estimator == "mc":
+        counts = mc_grasp_counts(cloud, samples, poses, config.antipodal, config.mc)
+        return laplace_probability(counts, samples.points.shape[0])
+    models = SPModels(sp_grasp, sp_params, None, None)
+    return sp_grasp_probability(models, cloud, poses)
+
+
+def _place_probs(estimator, cloud, uncertainties, places, triangles, samples, sp_place, sp_params, config):
+    if estimator == "cu":
+        return cu_place_probability(triangles, uncertainties)
+    if estimator == "mc":
+        counts = mc_place_counts(samples, places, config.mc)
+        return laplace_probability(counts, samples.points.shape[0])
+    models = SPModels(None, None, sp_place, sp_params)
+    return sp_place_probability(models, cloud, places)
+
+
+def _terms(probs: list[jnp.ndarray], factor: float, floor: float, size: int):
+    if not probs:
+        return jnp.zeros(size, jnp.float32), jnp.ones(size, jnp.float32)
+    clipped = [jnp.clip(p, floor, 1.0) for p in probs]
+    cost = sum(-0.5 * factor * jnp.log(p) for p in clipped)
+    return cost, functools.reduce(jnp.multiply, clipped)
+
+
+@functools.partial(jax.jit, static_argnames=("preset", "config", "sp_grasp", "sp_place"))
+def _score(
+    preset,
+    config,
+    cloud,
+    uncertainties,
+    poses,
+    places,
+    triangles,
+    key,
+    samples,
+    sp_grasp,
+    sp_place,
+    sp_params,
+):
+    if preset.needs_samples and samples is None:
+        samples = sample_shapes(key, cloud, uncertainties, config.mc)
+    grasp_probs = [
+        _grasp_probs(e, cloud, uncertainties, poses, samples, sp_grasp, sp_params[0], config)
+        for e in preset.grasp
+    ]
+    place_probs = (
+        [
+            _place_probs(e, cloud, uncertainties, places, triangles, samples, sp_place, sp_params[1], config)
+            for e in preset.place
+        ]
+        if places.shape[0] > 0
+        else []
+    )
+    grasp_costs, g = _terms(grasp_probs, preset.grasp_factor, config.probability_floor, poses.shape[0])
+    place_costs, p = _terms(place_probs, preset.place_factor, config.probability_floor, places.shape[0])
+    return Scores(grasp_costs, place_costs, g, p)
+
+
+def score_grasps_and_places(
+    preset: str | CostPreset,
+    cloud: ObjectCloud,
+    uncertainties: Uncertainties,
+    world_from_hand: np.ndarray | jnp.ndarray,
+    placed_from_cloud: np.ndarray | jnp.ndarray,
+    support_triangles: np.ndarray | jnp.ndarray | None = None,
+    *,
+    key: jax.Array | int | None = None,
+    config: CostConfig = DEFAULT_COSTS,
+    samples: ShapeSamples | None = None,
+    sp: SPModels | None = None,
+) -> Scores:
+    """Score every grasp and temporary place of one object under one cost preset (one jitted call).
+
+    preset: name in `gpp.costs.presets.PRESETS` or a CostPreset; unknown names raise GppError.
+    cloud, uncertainties: the object's completed cloud (world frame) and per-point probabilities, padded
+        (`gpp.costs.inputs.make_object_cloud`).
+    world_from_hand: (G, 4, 4) hand poses in the cloud's frame.
+    placed_from_cloud: (P, 4, 4) temporary placements (`gpp.geometry.placements.Placements`).
+    support_triangles: (P, 3) int contact triangles of the placements (needed by "cu").
+    key: PRNG key or int seed for the MC shape samples (needed by "mc", "mc+gq" unless `samples` given).
+    samples: precomputed shape samples (reuse across planner iterations: same samples, comparable costs).
+    sp: the SP predictors (needed by "sp").
+    Shapes are static: keep G, P and the padded N fixed across calls to compile once.
+    """
+    preset = get_preset(preset)
+    poses = jnp.asarray(world_from_hand, jnp.float32).reshape(-1, 4, 4)
+    places = jnp.asarray(placed_from_cloud, jnp.float32).reshape(-1, 4, 4)
+    if "cu" in preset.place and places.shape[0] > 0:
+        if support_triangles is None:
+            raise GppError(
+                "the 'cu' cost needs the placements' support_triangles (Placements.support_triangles)"
+            )
+        if np.any(np.asarray(support_triangles) < 0):
+            raise GppError("the 'cu' cost needs a contact triangle for every placement (found -1 entries)")
+    triangles = (
+        jnp.zeros((places.shape[0], 3), jnp.int32)
+        if support_triangles is None
+        else jnp.asarray(support_triangles, jnp.int32)
+    )
+    if preset.needs_samples and samples is None:
+        if key is None:
+            raise GppError(
+                f"the {preset.name!r} cost samples shapes: pass key= (a jax PRNG key or an int seed)"
+            )
+        key = jax.random.key(key) if isinstance(key, int) else key
+    elif key is None or isinstance(key, int):
+        key = jax.random.key(0 if key is None else key)
+    sp_grasp = sp_place = None
+    sp_params = (None, None)
+    if preset.needs_sp:
+        if sp is None:
+            raise GppError("the 'sp' cost needs the success predictors: pass sp=SPModels(...)")
+        sp_grasp, sp_place, sp_params = sp.grasp, sp.place, (sp.grasp_params, sp.place_params)
+    return _score(
+        preset,
+        config,
+        cloud,
+        uncertainties,
+        poses,
+        places,
+        triangles,
+        key,
+        samples,
+        sp_grasp,
+        sp_place,
+        sp_params,
+    )

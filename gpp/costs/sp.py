@@ -1,0 +1,77 @@
+"""SP cost slot: grasp / place success probabilities from learned predictors (issue 7 trains them).
+
+A predictor is any callable `(params, inputs) -> probabilities`. The inputs are the paper's encodings
+(DESIGN.md): a grasp is the 128 cloud points in its closing region in the hand frame; a place is the
+object's cloud at the placement with its bottom centre at the origin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+from gpp.costs.inputs import ObjectCloud
+from gpp.geometry.antipodal import _inside, hand_columns
+from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
+
+Predictor = Callable[[Any, jnp.ndarray], jnp.ndarray]
+
+GRASP_INPUT_POINTS = 128  # DESIGN.md
+
+
+@dataclasses.dataclass(frozen=True)
+class SPModels:
+    """The two success predictors and their parameters.
+
+    grasp: (params, (G, 128, 3) hand-frame points) -> (G,) P(grasp succeeds).
+    place: (params, (P, N, 3) placed points, bottom centre at the origin) -> (P,) P(place stable).
+    """
+
+    grasp: Predictor
+    grasp_params: Any
+    place: Predictor
+    place_params: Any
+
+
+def grasp_input(
+    cloud: ObjectCloud, world_from_hand: jnp.ndarray, gripper: GripperConfig = DEFAULT_GRIPPER
+) -> jnp.ndarray:
+    """(128, 3) hand-frame points of the cloud inside the closing region of one grasp, in index order and
+    repeated cyclically to fill 128 rows; zeros when the region is empty."""
+    cols = hand_columns(world_from_hand, cloud.points)
+    inside = cloud.mask & _inside(cols, gripper.closing_half_extents)
+    count = jnp.sum(inside)
+    idx = jnp.nonzero(inside, size=cloud.points.shape[0], fill_value=0)[0]
+    rows = jnp.take(idx, jnp.arange(GRASP_INPUT_POINTS) % jnp.maximum(count, 1), mode="clip")
+    picked = jnp.stack(
+        hand_columns(world_from_hand, jnp.take(cloud.points, rows, axis=0, mode="clip")), axis=-1
+    )
+    return jnp.where(count > 0, picked, 0.0)
+
+
+def place_input(cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarray:
+    """(N, 3) cloud at the placement with its bottom centre (x, y of the bounding-box centre, lowest z) at
+    the origin; padding rows repeat the first valid point so max-pool encoders ignore them."""
+    placed = cloud.points @ placed_from_cloud[:3, :3].T + placed_from_cloud[:3, 3]
+    big = 1e3
+    lo = jnp.min(jnp.where(cloud.mask[:, None], placed, big), axis=0)
+    hi = jnp.max(jnp.where(cloud.mask[:, None], placed, -big), axis=0)
+    origin = jnp.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2]])
+    first = placed[jnp.argmax(cloud.mask)]
+    return jnp.where(cloud.mask[:, None], placed, first) - origin
+
+
+def sp_grasp_probability(models: SPModels, cloud: ObjectCloud, world_from_hand: jnp.ndarray) -> jnp.ndarray:
+    """(G, 4, 4) grasps -> (G,) predicted success probabilities."""
+    inputs = jax.vmap(lambda pose: grasp_input(cloud, pose))(world_from_hand)
+    return jnp.asarray(models.grasp(models.grasp_params, inputs)).reshape(-1)
+
+
+def sp_place_probability(models: SPModels, cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarray:
+    """(P, 4, 4) placements -> (P,) predicted stability probabilities."""
+    inputs = jax.vmap(lambda pose: place_input(cloud, pose))(placed_from_cloud)
+    return jnp.asarray(models.place(models.place_params, inputs)).reshape(-1)

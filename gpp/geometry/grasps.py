@@ -1,0 +1,182 @@
+"""The grasp sampler of DESIGN.md: antipodal point pairs -> hand poses -> re-check -> collision reject.
+
+Pre-filter point pairs that pass the cone test and fit the gripper (distance < 0.085 m); per sample pick a
+pair, centre the hand at its midpoint with y along the pair, rotate U(0, 2 pi) about y, offset
+U(-0.0375, 0.0375) along z; keep samples that are antipodal on the cloud and whose finger/palm boxes miss
+the cloud voxelised at 5 mm. Pose maths and bookkeeping are host NumPy; the checks run as one jitted,
+vmapped batch per round.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import jax
+import numpy as np
+
+from gpp.geometry.antipodal import DEFAULT_ANTIPODAL, AntipodalConfig, antipodal_test
+from gpp.geometry.cloud import pad_cloud, voxel_downsample
+from gpp.geometry.collision import hand_collides
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspSamplerConfig:
+    """Grasp sampler parameters."""
+
+    antipodal: AntipodalConfig = DEFAULT_ANTIPODAL
+    collision_voxel: float = 0.005  # m, voxel grid of the hand-collision check; reference code
+    max_pair_points: int = 2048  # pair pre-filter on at most this many points (random subset), O(N^2)
+    candidates_per_round: int = 4  # candidate poses drawn per missing grasp and round
+    max_rounds: int = 6  # give up after this many rounds (returns fewer grasps)
+
+
+DEFAULT_GRASP_SAMPLER = GraspSamplerConfig()
+
+
+@dataclasses.dataclass(frozen=True)
+class GraspSamples:
+    """Sampled grasps on one cloud.
+
+    world_from_hand: (G, 4, 4) float64 hand poses in the cloud's frame.
+    contacts: (G, 2) int indices into the cloud of the left / right extreme contacts.
+    candidates_tested: how many candidate poses were checked to find them.
+    """
+
+    world_from_hand: np.ndarray
+    contacts: np.ndarray
+    candidates_tested: int
+
+
+def antipodal_pairs(
+    points: np.ndarray,
+    normals: np.ndarray,
+    cos_theta: float,
+    max_width: float,
+    chunk: int = 256,
+) -> np.ndarray:
+    """Host: (P, 2) int pairs (i, j) with (p_i - p_j)/|.| . n_i >= cos_theta, -(...) . n_j >= cos_theta and
+    |p_i - p_j| < max_width. Both orders appear, as in the reference code."""
+    points = np.asarray(points, np.float64)
+    normals = np.asarray(normals, np.float64)
+    out = []
+    for start in range(0, len(points), chunk):
+        p_i, n_i = points[start : start + chunk], normals[start : start + chunk]
+        line = p_i[:, None, :] - points[None, :, :]  # (c, N, 3) from j to i
+        length = np.linalg.norm(line, axis=-1)
+        safe = np.where(length > 0, length, 1.0)
+        cos_i = np.einsum("cnk,ck->cn", line, n_i) / safe
+        cos_j = -np.einsum("cnk,nk->cn", line, normals) / safe
+        ok = (length > 0) & (length < max_width) & (cos_i >= cos_theta) & (cos_j >= cos_theta)
+        i, j = np.nonzero(ok)
+        out.append(np.stack([i + start, j], axis=1))
+    return np.concatenate(out, axis=0) if out else np.zeros((0, 2), np.int64)
+
+
+def hand_poses_from_pairs(
+    points: np.ndarray, pairs: np.ndarray, angles: np.ndarray, offsets: np.ndarray
+) -> np.ndarray:
+    """Host: (B, 2) pairs, (B,) angles [rad] about y, (B,) offsets [m] along z -> (B, 4, 4) world_from_hand.
+
+    y runs from the pair's first point to its second (first point on the left finger), the origin is
+    the midpoint moved by `offset` along the rotated z axis.
+    """
+    a, b = points[pairs[:, 0]].astype(np.float64), points[pairs[:, 1]].astype(np.float64)
+    y = b - a
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    helper = np.where(np.abs(y[:, 2:3]) < 0.9, np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]]))
+    z0 = helper - np.sum(helper * y, axis=1, keepdims=True) * y
+    z0 /= np.linalg.norm(z0, axis=1, keepdims=True)
+    x0 = np.cross(y, z0)
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    # rotating about y by angle t: x -> c x - s z, z -> s x + c z
+    x = c * x0 - s * z0
+    z = s * x0 + c * z0
+    poses = np.zeros((len(pairs), 4, 4))
+    poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2] = x, y, z
+    poses[:, :3, 3] = 0.5 * (a + b) + offsets[:, None] * z
+    poses[:, 3, 3] = 1.0
+    return poses
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _check(points, normals, mask, voxels, voxel_mask, poses, config: AntipodalConfig):
+    def one(pose):
+        result = antipodal_test(points, normals, mask, pose, config)
+        collides = hand_collides(voxels, voxel_mask, pose, config.gripper)
+        return result.antipodal & ~collides, result.left, result.right
+
+    return jax.vmap(one)(poses)
+
+
+def _bucket(n: int) -> int:
+    return max(64, 1 << int(np.ceil(np.log2(max(n, 1)))))
+
+
+def check_grasps(
+    points: np.ndarray,
+    normals: np.ndarray,
+    world_from_hand: np.ndarray,
+    config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Host wrapper: (B, 4, 4) poses -> ((B,) bool antipodal and collision-free, (B, 2) contact indices)."""
+    n = len(points)
+    padded_points, mask, padded_normals = pad_cloud(points, _bucket(n), np.asarray(normals, np.float32))
+    voxels = voxel_downsample(points, config.collision_voxel)
+    padded_voxels, voxel_mask = pad_cloud(voxels, _bucket(len(voxels)))
+    batch = len(world_from_hand)
+    size = _bucket(batch)
+    poses = np.tile(np.eye(4, dtype=np.float32), (size, 1, 1))
+    poses[:batch] = world_from_hand
+    ok, left, right = _check(
+        padded_points, padded_normals, mask, padded_voxels, voxel_mask, poses, config.antipodal
+    )
+    return np.asarray(ok)[:batch], np.stack([np.asarray(left), np.asarray(right)], axis=1)[:batch]
+
+
+def sample_grasps(
+    points: np.ndarray,
+    normals: np.ndarray,
+    n: int,
+    rng: np.random.Generator | int,
+    config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+    pairs: np.ndarray | None = None,
+) -> GraspSamples:
+    """Sample up to `n` antipodal, collision-free grasps on one cloud.
+
+    points, normals: (N, 3) [m], outward unit normals, any frame (poses come back in it); rng: numpy
+    Generator or seed; pairs: precomputed `antipodal_pairs` (reused across planner iterations).
+    Returns fewer than n grasps when the cloud admits few (after `config.max_rounds` rounds).
+    """
+    rng = np.random.default_rng(rng)
+    points = np.asarray(points, np.float32)
+    normals = np.asarray(normals, np.float32)
+    if pairs is None:
+        subset = np.arange(len(points))
+        if len(points) > config.max_pair_points:
+            subset = np.sort(rng.choice(len(points), config.max_pair_points, replace=False))
+        pairs = antipodal_pairs(
+            points[subset], normals[subset], config.antipodal.cos_theta, config.antipodal.gripper.max_width
+        )
+        pairs = subset[pairs]
+    empty = GraspSamples(np.zeros((0, 4, 4)), np.zeros((0, 2), np.int64), 0)
+    if n <= 0 or len(pairs) == 0:
+        return empty
+    half_depth = config.antipodal.half_extents[2]
+    kept_poses, kept_contacts, tested = [], [], 0
+    for _ in range(config.max_rounds):
+        missing = n - sum(len(p) for p in kept_poses)
+        if missing <= 0:
+            break
+        batch = missing * config.candidates_per_round
+        chosen = pairs[rng.integers(0, len(pairs), batch)]
+        poses = hand_poses_from_pairs(
+            points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
+        )
+        ok, contacts = check_grasps(points, normals, poses, config)
+        tested += batch
+        kept_poses.append(poses[ok][:missing])
+        kept_contacts.append(contacts[ok][:missing])
+    if not kept_poses:
+        return empty
+    return GraspSamples(np.concatenate(kept_poses), np.concatenate(kept_contacts).astype(np.int64), tested)
