@@ -70,7 +70,8 @@ def save_gallery(
         ax.set_title(f"{obj.name}\n{obj.extent * 100:.1f} cm", fontsize=6, pad=-4)
         if progress is not None:
             progress()
-    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.97, wspace=0, hspace=0.1)
+    height = rows * tile_inches * 1.05
+    fig.subplots_adjust(left=0, right=1, bottom=0, top=1.0 - 0.25 / height, wspace=0, hspace=0.15)
     path = Path(path)
     fig.savefig(path)
     plt.close(fig)
