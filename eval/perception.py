@@ -33,6 +33,7 @@ class Args:
     workers: int = 1  # data generation processes
     seed: int = 100  # evaluation scenes' seed (training used 0 and 1)
     speed: bool = True  # measure inference speed
+    speed_only: bool = False  # skip the splits, only measure speed
     max_segments: int = 2000  # cap on completion samples per split (CPU time)
 
 
@@ -54,7 +55,7 @@ def main(args: Args) -> int:
         "completer": str(args.completer or default_weights("completion", args.task)),
         "splits": {},
     }
-    for split in args.splits:
+    for split in () if args.speed_only else args.splits:
         config = DataConfig(
             source="sim",
             split=split,

@@ -142,6 +142,10 @@ def ground_truth_points(obj) -> np.ndarray:
     return np.asarray(ground_truth_cloud(obj)[0], np.float64)
 
 
+_OBJECT_SETS: dict[str, list] = {}
+_GT_POINTS: dict[str, np.ndarray] = {}
+
+
 def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[SceneView]]:
     """Simulated scenes (gpp.sim, settled with physics) sensed by the depth camera, objects removed one at
     a time in random order. Only the first view (the workspace) is kept: the packing task's second view
@@ -151,8 +155,10 @@ def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[Sc
     from gpp.sensor.camera import reference_clouds
     from gpp.sim.scenes import make_scenes
 
-    objects = load_object_set(config.split)
-    gt_cache: dict[str, np.ndarray] = {}
+    if config.split not in _OBJECT_SETS:  # a pool worker makes many shards: generate each set once
+        _OBJECT_SETS[config.split] = load_object_set(config.split)
+    objects = _OBJECT_SETS[config.split]
+    gt_cache = _GT_POINTS
     while True:
         try:
             scenes = make_scenes(config.task, objects, 1, int(rng.integers(2**31)))

@@ -83,7 +83,11 @@ def completion_outputs(
 
 
 def completion_report(
-    params: CompleterParams, partial: np.ndarray, gt: np.ndarray, baseline_seed: int = 0
+    params: CompleterParams,
+    partial: np.ndarray,
+    gt: np.ndarray,
+    baseline_seed: int = 0,
+    baseline: bool = True,
 ) -> tuple[dict, dict]:
     """Metrics of the completer on partial clouds (C, n, 3) against ground-truth clouds (C, G, 3).
 
@@ -100,9 +104,10 @@ def completion_report(
         score = completion_scores(points[c], gt[c], cfg.beta)
         chamfer.append(score["chamfer"])
         within.append(score["within_beta"])
-        base = completion_scores(mirrored_baseline(partial[c], cfg.num_points_out, rng), gt[c], cfg.beta)
-        base_chamfer.append(base["chamfer"])
-        base_within.append(base["within_beta"].mean())
+        if baseline:
+            base = completion_scores(mirrored_baseline(partial[c], cfg.num_points_out, rng), gt[c], cfg.beta)
+            base_chamfer.append(base["chamfer"])
+            base_within.append(base["within_beta"].mean())
     within_all = np.concatenate(within) if within else np.zeros(0, bool)
     metrics = {
         "segments": len(partial),
@@ -125,7 +130,7 @@ def completion_report(
 
 def calibrate_completer(params: CompleterParams, partial: np.ndarray, gt: np.ndarray) -> CompleterParams:
     """Fit Platt scaling (scale, bias) of the uncertainty logits on held-out segments."""
-    _, arrays = completion_report(params, partial, gt)
+    _, arrays = completion_report(params, partial, gt, baseline=False)
     scale, bias = fit_platt(arrays["logits"].ravel(), arrays["correct"])
     return params.replace(
         config=dataclasses.replace(params.config, calibration_scale=scale, calibration_bias=bias)

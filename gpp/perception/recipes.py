@@ -87,10 +87,10 @@ def _full() -> Recipe:
         completion=CompletionConfig.for_task("packing"),
         train_data=data,
         validation_data=dataclasses.replace(data, num_shards=16, seed=1),
-        segmentation_training=TrainConfig(steps=12000, batch_size=32, steps_per_call=100, max_seconds=125.0),
-        shape_training=TrainConfig(steps=16000, batch_size=32, steps_per_call=100, max_seconds=110.0),
-        uncertainty_training=TrainConfig(steps=6000, batch_size=32, steps_per_call=100, max_seconds=35.0),
-        data_time_budget_s=130.0,
+        segmentation_training=TrainConfig(steps=12000, batch_size=32, steps_per_call=100, max_seconds=110.0),
+        shape_training=TrainConfig(steps=16000, batch_size=32, steps_per_call=100, max_seconds=100.0),
+        uncertainty_training=TrainConfig(steps=6000, batch_size=32, steps_per_call=100, max_seconds=30.0),
+        data_time_budget_s=110.0,
     )
 
 
@@ -128,6 +128,9 @@ def run_recipe(
     )
     report["timings_s"]["data"] = time.perf_counter() - start
     train, val = load_dataset(data_dir / "train", partial=True), load_dataset(data_dir / "validation")
+    # Calibration and validation need no more than a few thousand segments (host-side nearest neighbours).
+    keep = np.random.default_rng(0).permutation(len(val["comp_partial"]))[:1500]
+    val = {k: (v[keep] if k.startswith("comp_") else v) for k, v in val.items()}
     report["samples"] = {
         "train_scenes": len(train["seg_points"]),
         "train_segments": len(train["comp_partial"]),
