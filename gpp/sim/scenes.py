@@ -79,6 +79,16 @@ class SceneConfig:
     off_table_margin: float = 0.0  # m: centres must stay over the workspace the camera sees
     max_redrops: int = 6  # per object and attempt
     scenes_per_object_set: int = 1
+    filter_far_fixtures: bool = True  # fixtures farther than 0.1 m from the workspace get no collisions
+
+    def world_config(self) -> WorldConfig:
+        """The world settings used for settling (far fixtures filtered when asked)."""
+        if not self.filter_far_fixtures or self.world.fixture_region is not None:
+            return self.world
+        (x0, x1), (y0, y1), margin = frames.WORKSPACE_X, frames.WORKSPACE_Y, 0.1
+        return dataclasses.replace(
+            self.world, fixture_region=(x0 - margin, x1 + margin, y0 - margin, y1 + margin)
+        )
 
 
 # ----------------------------------------------------------------------------------------------- objects
@@ -305,7 +315,8 @@ def make_scenes(
             set_rng = np.random.default_rng([seed, index // group, 1])
             objects = _sample_objects(source, layout.n_objects, set_rng, seed)
             fixtures = layout.sample_fixtures(set_rng)
-            worlds[index // group] = (objects, fixtures, build_world(objects, fixtures, config.world))
+            world = build_world(objects, fixtures, config.world_config())
+            worlds[index // group] = (objects, fixtures, world)
         objects, fixtures, world = worlds[index // group]
         p = _Pending(
             index,

@@ -27,6 +27,7 @@ from gpp.transforms import np_matrix_to_quat
 
 OBJECT_CONTYPE, OBJECT_CONAFFINITY = 1, 1
 FIXTURE_CONTYPE, FIXTURE_CONAFFINITY = 2, 1
+COLLISION_SHAPES = ("parts", "hull")
 TABLE_HALF_EXTENT = (0.75, 0.75)  # m, x and y half size of the table top, centred at the world origin
 
 
@@ -200,6 +201,10 @@ class WorldConfig:
     condim: int = 3
     joint_damping: float = 0.002  # N s/m on every free dof: bleeds off slow rolling so scenes come to rest
     max_hull_vertices: int = 64  # MuJoCo maxhullvert per part (DESIGN.md: <= 64 vertices per hull)
+    collision_shape: str = "parts"  # "parts": the convex decomposition; "hull": one convex hull per object
+    # Fixtures collide only if their footprint overlaps this (x_min, x_max, y_min, y_max) [m] region
+    # (None: all). Settling over the workspace never touches the packing box, and MJX pays for every pair.
+    fixture_region: tuple[float, float, float, float] | None = None
     max_contact_points: int = -1  # MJX: keep at most this many contacts per step (-1: all)
     max_geom_pairs: int = -1  # MJX: collide at most this many pairs per function group (-1: all)
 
@@ -208,6 +213,8 @@ class WorldConfig:
             raise GppError("max_hull_vertices must be >= 4")
         if self.timestep <= 0:
             raise GppError("timestep must be positive")
+        if self.collision_shape not in COLLISION_SHAPES:
+            raise unknown_name("collision shape", self.collision_shape, COLLISION_SHAPES)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -305,7 +312,15 @@ def _object_body(index: int, obj: ObjectModel, config: WorldConfig) -> tuple[str
     """(asset xml, body xml) of object `index` at the origin."""
     mass, com, inertia = object_inertia(obj, config)
     assets, geoms = [], []
-    for k, part in enumerate(_parts(obj, config.max_hull_vertices)):
+    if config.collision_shape == "hull":
+        from gpp.objects.hulls import hull_mesh, simplify_hull_points
+
+        parts: tuple[trimesh.Trimesh, ...] = (
+            hull_mesh(simplify_hull_points(obj.mesh.vertices, config.max_hull_vertices)),
+        )
+    else:
+        parts = _parts(obj, config.max_hull_vertices)
+    for k, part in enumerate(parts):
         hull = part.convex_hull if len(part.vertices) > 3 else part
         if hull.volume < 1e-10:  # flat sliver: MuJoCo cannot compile it; the neighbours cover it
             continue
@@ -332,11 +347,27 @@ def _object_body(index: int, obj: ObjectModel, config: WorldConfig) -> tuple[str
     return "".join(assets), body
 
 
-def _fixture_geom(fixture: Fixture) -> str:
+def _fixture_collides(fixture: Fixture, region: tuple[float, float, float, float] | None) -> bool:
+    if region is None:
+        return True
+    half = fixture.size[:2] if fixture.shape == "box" else (fixture.size[0], fixture.size[0])
+    x, y = fixture.pos[0], fixture.pos[1]
+    return (
+        x + half[0] >= region[0]
+        and x - half[0] <= region[1]
+        and y + half[1] >= region[2]
+        and (y - half[1] <= region[3])
+    )
+
+
+def _fixture_geom(fixture: Fixture, config: WorldConfig) -> str:
     kind = "box" if fixture.shape == "box" else "cylinder"
+    collides = _fixture_collides(fixture, config.fixture_region)
+    contype, conaffinity = (FIXTURE_CONTYPE, FIXTURE_CONAFFINITY) if collides else (0, 0)
     return (
         f'<geom name="{fixture.name}" type="{kind}" size="{_fmt(fixture.size)}" pos="{_fmt(fixture.pos)}" '
-        f'contype="{FIXTURE_CONTYPE}" conaffinity="{FIXTURE_CONAFFINITY}" material="gpp_default" group="1"/>'
+        f'contype="{contype}" conaffinity="{conaffinity}" friction="{_fmt(config.friction)}" '
+        'material="gpp_default" group="1"/>'
     )
 
 
@@ -374,7 +405,7 @@ def world_xml(
         f'<geom name="table" type="plane" size="{tx} {ty} 0.01" pos="0 0 {frames.TABLE_Z}" '
         f'contype="{FIXTURE_CONTYPE}" conaffinity="{FIXTURE_CONAFFINITY}" friction="{_fmt(config.friction)}" '
         'material="gpp_default" group="1"/>'
-        + "".join(_fixture_geom(f) for f in fixtures)
+        + "".join(_fixture_geom(f, config) for f in fixtures)
         + "".join(bodies)
         + extra_bodies
         + "</worldbody></mujoco>"
