@@ -1,0 +1,232 @@
+"""Throughput of the simulator and the depth sensor, beside the references a user would pick instead.
+
+Measures, at each batch size B: env-steps/s (MJX jit+vmap vs C MuJoCo one scene at a time vs
+`mujoco.rollout` over all CPU threads), scenes settled/s (gpp.sim.scenes.make_scenes with each backend) and
+clouds rendered/s (the batched JAX sensor vs trimesh/embree ray casting, one scene at a time). Prints a
+table and writes JSON.
+
+    python eval/bench_sim.py --out bench_sim.json          # GPU: B = 1, 16, 256, 4096
+    python eval/bench_sim.py --quick --out /tmp/bench.json # CPU smoke run (small B, few steps)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import time
+from pathlib import Path
+
+import jax
+import mujoco
+import numpy as np
+import tyro
+
+import gpp  # noqa: F401  (sets XLA flags before jax initialises)
+from gpp.objects import sample_objects
+from gpp.sensor import camera as C
+from gpp.sim import physics as P
+from gpp.sim import scenes as S
+from gpp.sim import world as W
+
+
+@dataclasses.dataclass(frozen=True)
+class Args:
+    out: Path = Path("bench_sim.json")
+    """JSON output file."""
+    quick: bool = False
+    """CPU smoke run: batches 1 and 16, 20 measured steps, MJX settling skipped."""
+    task: str = "packing"
+    """Scene layout."""
+    split: str = "test1"
+    """Object split the scene's objects are drawn from."""
+    seed: int = 0
+    collision_shape: str = "hull"
+    """Collision geometry: hull (one simplified hull per object, the MJX fast path) or parts."""
+    max_hull_vertices: int = 32
+    """Vertices per collision hull."""
+    iterations: int = 6
+    """Solver iterations (Newton)."""
+    steps: int = 200
+    """Measured physics steps per scene (quick: 20)."""
+    batches: tuple[int, ...] = ()
+    """Batch sizes (default: 1 16 256, plus 4096 on a GPU; quick: 1 16)."""
+    reference_cap: int = 32
+    """At most this many scenes for the one-at-a-time references (their rate is per scene anyway)."""
+    mjx_settle: bool | None = None
+    """Measure MJX settling (default: only on a GPU)."""
+
+
+def _timed(fn, repeat: int = 1) -> float:
+    """Best wall time [s] of fn() over `repeat` runs (fn must block until done)."""
+    best = float("inf")
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def _drop_states(world: W.World, objects, batch: int, config: S.SceneConfig, seed: int) -> np.ndarray:
+    states = []
+    for index in range(batch):
+        pending = S._Pending(
+            index,
+            seed,
+            objects,
+            world.fixtures,
+            world,
+            np.random.default_rng([seed, index]),
+            np.zeros(0),
+            np.zeros(0),
+        )
+        S._restart(pending, config)
+        states.append(pending.qpos)
+    return np.stack(states)
+
+
+def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: bool, batch: int) -> dict:
+    model, nv = world.model, world.model.nv
+    qvel = np.zeros((batch, nv))
+    row: dict = {"batch": batch}
+    # C MuJoCo, one scene at a time on one thread (rollout's C loop: no Python per step)
+    n_single = min(batch, cap)
+    single = P.PhysicsConfig("mujoco", n_threads=1)
+    seconds = _timed(
+        lambda: [P.simulate(model, qpos[i : i + 1], qvel[i : i + 1], steps, single) for i in range(n_single)]
+    )
+    row["mujoco_one_scene"] = n_single * steps / seconds
+    # mujoco.rollout over all CPU threads
+    threads = P.cpu_threads()
+    pooled = P.PhysicsConfig("mujoco", n_threads=threads)
+    P.simulate(model, qpos[: min(batch, threads)], qvel[: min(batch, threads)], 2, pooled)  # start the pool
+    row["rollout_threads"] = threads
+    row["rollout_all_threads"] = batch * steps / _timed(lambda: P.simulate(model, qpos, qvel, steps, pooled))
+    # MJX: compile once, then time
+    mjx_config = P.PhysicsConfig("mjx")
+    start = time.perf_counter()
+    P.simulate(model, qpos, qvel, steps, mjx_config)
+    row["mjx_compile_s"] = time.perf_counter() - start
+    row["mjx"] = (
+        batch * steps / _timed(lambda: P.simulate(model, qpos, qvel, steps, mjx_config), 2 if on_gpu else 1)
+    )
+    row["mjx_vs_one_scene"] = row["mjx"] / row["mujoco_one_scene"]
+    row["mjx_vs_rollout"] = row["mjx"] / row["rollout_all_threads"]
+    return row
+
+
+def bench_settle(objects, args: Args, config: S.SceneConfig, batch: int, mjx: bool) -> tuple[dict, list]:
+    row: dict = {"batch": batch}
+    group = dataclasses.replace(config, scenes_per_object_set=batch)
+    c_config = dataclasses.replace(group, physics=P.PhysicsConfig("mujoco"))
+    start = time.perf_counter()
+    scenes = S.make_scenes(args.task, list(objects), batch, args.seed + 1, c_config)
+    row["mujoco_rollout"] = batch / (time.perf_counter() - start)
+    if mjx:
+        j_config = dataclasses.replace(group, physics=P.PhysicsConfig("mjx"))
+        S.make_scenes(args.task, list(objects), batch, args.seed + 2, j_config)  # compile
+        start = time.perf_counter()
+        S.make_scenes(args.task, list(objects), batch, args.seed + 3, j_config)
+        row["mjx"] = batch / (time.perf_counter() - start)
+        row["mjx_vs_rollout"] = row["mjx"] / row["mujoco_rollout"]
+    return row, scenes
+
+
+def bench_sensor(scenes: list, batch: int, cap: int) -> dict:
+    tiled = [scenes[i % len(scenes)] for i in range(batch)]
+    tiled = [dataclasses.replace(s, seed=i) for i, s in enumerate(tiled)]
+    row: dict = {"batch": batch}
+    raster = C.CameraConfig(backend="jax")
+    start = time.perf_counter()
+    C.render_clouds(tiled, raster)
+    row["jax_compile_s"] = time.perf_counter() - start
+    row["jax_raster"] = batch / _timed(lambda: C.render_clouds(tiled, raster))
+    n_ref = min(batch, cap)
+    row["embree_one_scene"] = n_ref / _timed(lambda: C.reference_clouds(tiled[:n_ref]))
+    row["jax_vs_embree"] = row["jax_raster"] / row["embree_one_scene"]
+    if batch == 1:
+        brute = C.CameraConfig(backend="jax", method="bruteforce")
+        C.render_clouds(tiled, brute)
+        row["jax_bruteforce"] = 1.0 / _timed(lambda: C.render_clouds(tiled, brute))
+        row["raster_vs_bruteforce"] = row["jax_raster"] / row["jax_bruteforce"]
+    return row
+
+
+def _table(title: str, rows: list[dict], columns: list[str]) -> str:
+    lines = [title, "  ".join(f"{c:>20}" for c in columns)]
+    for row in rows:
+        cells = []
+        for c in columns:
+            value = row.get(c, "")
+            cells.append(f"{value:>20.4g}" if isinstance(value, float) else f"{value!s:>20}")
+        lines.append("  ".join(cells))
+    return "\n".join(lines)
+
+
+def main(args: Args) -> None:
+    on_gpu = jax.default_backend() in ("gpu", "cuda", "rocm")
+    batches = args.batches or ((1, 16) if args.quick else ((1, 16, 256, 4096) if on_gpu else (1, 16, 256)))
+    steps = 20 if args.quick and args.steps == 200 else args.steps
+    mjx_settle = on_gpu if args.mjx_settle is None else args.mjx_settle
+    layout = W.task_layout(args.task)
+    source = {"bottle": "bottles", "block": "blocks"}.get(layout.object_kind, args.split)
+    objects = tuple(
+        sample_objects(source, layout.n_objects, np.random.default_rng(args.seed), seed=args.seed)
+    )
+    world_config = W.WorldConfig(
+        collision_shape=args.collision_shape,
+        max_hull_vertices=args.max_hull_vertices,
+        iterations=args.iterations,
+    )
+    config = S.SceneConfig(world=world_config)
+    fixtures = layout.sample_fixtures(np.random.default_rng(args.seed))
+    world = W.build_world(objects, fixtures, config.world_config())
+    P.import_mjx()  # keeps its "Failed to import warp" banner off stdout
+    from mujoco.mjx._src.collision_driver import geom_pairs  # pair count for the record
+
+    setup = {
+        "device": str(jax.devices()[0]),
+        "jax_backend": jax.default_backend(),
+        "cpu_threads": P.cpu_threads(),
+        "platform": platform.platform(),
+        "mujoco": mujoco.__version__,
+        "task": args.task,
+        "objects": [o.name for o in objects],
+        "collision_shape": args.collision_shape,
+        "max_hull_vertices": args.max_hull_vertices,
+        "iterations": args.iterations,
+        "timestep": world_config.timestep,
+        "ngeom": world.model.ngeom,
+        "collision_pairs": sum(1 for _ in geom_pairs(world.model)),
+        "measured_steps": steps,
+    }
+    print(json.dumps(setup, indent=1))
+    step_rows, settle_rows, sensor_rows = [], [], []
+    settled: list = []
+    for batch in batches:
+        qpos = _drop_states(world, objects, batch, config, args.seed)
+        step_rows.append(bench_steps(world, qpos, steps, args.reference_cap, on_gpu, batch))
+        print(_table("env-steps/s", step_rows[-1:], list(step_rows[-1])), flush=True)
+        row, scenes = bench_settle(objects, args, config, batch, mjx_settle)
+        settle_rows.append(row)
+        settled = scenes if len(scenes) > len(settled) else settled
+        print(_table("scenes settled/s", settle_rows[-1:], list(settle_rows[-1])), flush=True)
+        sensor_rows.append(bench_sensor(settled, batch, args.reference_cap))
+        print(_table("clouds rendered/s", sensor_rows[-1:], list(sensor_rows[-1])), flush=True)
+    print()
+    print(_table("env-steps/s", step_rows, list(step_rows[0])))
+    print(_table("scenes settled/s", settle_rows, list(settle_rows[-1])))
+    print(_table("clouds rendered/s", sensor_rows, list(sensor_rows[0])))
+    result = {
+        "setup": setup,
+        "env_steps_per_s": step_rows,
+        "scenes_settled_per_s": settle_rows,
+        "clouds_rendered_per_s": sensor_rows,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1))
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
