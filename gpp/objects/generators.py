@@ -386,11 +386,14 @@ def _airplane(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         engine_r = radius * rng.uniform(0.3, 0.4)
         for side in (-1.0, 1.0):
             y = side * span * rng.uniform(0.15, 0.25)
-            zc = mount - engine_r * 0.7
-            front = section_points([wing_x + root_chord * 0.6, y, zc], [1, 0, 0], engine_r, engine_r, 8)
-            back = section_points(
-                [wing_x - root_chord * 0.2, y, zc], [1, 0, 0], engine_r * 0.8, engine_r * 0.8, 8
-            )
+            # hang the engine under the wing where it is at this span station (swept, tapered, dihedral)
+            f = abs(y) / (span / 2)
+            x_wing = wing_x + f * (-sweep * span / 2)
+            chord = root_chord + f * (tip_chord - root_chord)
+            zc = mount + f * dihedral * span / 2 - engine_r * 0.7
+            zc = max(zc, 0.3 * radius + engine_r)  # clear of the table: the plane rests on its belly
+            front = section_points([x_wing + chord * 0.55, y, zc], [1, 0, 0], engine_r, engine_r, 8)
+            back = section_points([x_wing - chord * 0.3, y, zc], [1, 0, 0], engine_r * 0.8, engine_r * 0.8, 8)
             builder.hull(front, back)
 
 
@@ -489,7 +492,7 @@ def _boat(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         r = 0.008
         mast_h = rng.uniform(0.35, 0.6)
         builder.hull(
-            circle_points(r, r, top - 0.01, 6) + [cabin_x + cabin_len * 0.3, 0, 0],
+            circle_points(r, r, depth - 0.01, 6) + [cabin_x + cabin_len * 0.3, 0, 0],
             circle_points(r, r, depth + mast_h, 6) + [cabin_x + cabin_len * 0.3, 0, 0],
         )
     elif style == "ship":
@@ -573,11 +576,12 @@ def _dinosaur(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     for a, b, ra, rb in zip(tail[:-1], tail[1:], tail_r[:-1], tail_r[1:], strict=True):
         _segment(builder, a, b, ra, rb)
     if style == "stegosaur":
-        for k, x in enumerate(np.linspace(-body_len * 0.5, body_len * 0.35, 5)):
+        for k, x in enumerate(np.linspace(-body_len * 0.4, body_len * 0.3, 5)):
             h = body_r * (0.5 + 0.3 * np.sin(np.pi * (k + 0.5) / 5))
-            z_top = body_z + body_r * 0.8
+            # plate roots sink into the body surface at this x
+            z_top = body_z + body_r * np.sqrt(max(0.0, 1.0 - (2 * x / body_len) ** 2))
             builder.hull(
-                box_points([x - h * 0.4, -0.006, z_top - 0.03], [x + h * 0.4, 0.006, z_top]),
+                box_points([x - h * 0.4, -0.006, z_top - 0.3 * body_r], [x + h * 0.4, 0.006, z_top]),
                 np.array([[x, 0, z_top + h]]),
             )
     # legs under the centre of mass so the animal stands in the identity pose

@@ -75,6 +75,7 @@ def test_every_split_member_passes_the_checks():
         for category, index in members(split):
             obj = generate(category, index)
             assert obj.mesh.is_watertight and obj.mesh.volume > 0, obj.name
+            assert obj.mesh.body_count == 1, obj.name
             assert obj.mesh.bounds[0][2] == pytest.approx(0.0, abs=1e-9), obj.name
             assert support_margin(obj.mesh) > 1e-3, obj.name
             assert all(len(p.vertices) <= 64 for p in obj.convex_parts), obj.name

@@ -70,6 +70,7 @@ def test_watertight_model_frame_size_and_stable(category, index):
     obj = generate(category, index)
     mesh = obj.mesh
     assert mesh.is_watertight and mesh.is_winding_consistent and mesh.is_volume and mesh.volume > 0
+    assert mesh.body_count == 1  # one connected object, no floating pieces
     lo, hi = mesh.bounds
     assert lo[2] == pytest.approx(0.0, abs=1e-9)  # bottom at z = 0
     np.testing.assert_allclose((lo[:2] + hi[:2]) / 2, 0.0, atol=1e-9)  # x, y centred
