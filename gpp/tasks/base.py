@@ -57,17 +57,30 @@ class TaskState:
     world_from_obj: (n, 4, 4) frames the n completed clouds are expressed in (default identities).
     gt_world_from_model: (m, 4, 4) ground-truth poses of the m simulated objects (oracles only: canonical).
     gt_model_centroids: (m, 3) centroids of those objects in their model frames [m], to match clouds to them.
+    goal_filter: goal_filter(object_index, world_from_obj (C, 4, 4)) -> (C,) bool, which candidate goal poses
+        to keep (e.g. "some sampled grasp reaches it", `gpp.tasks.reachability`); None keeps all.
     """
 
     world_from_obj: np.ndarray | None = None
     gt_world_from_model: np.ndarray | None = None
     gt_model_centroids: np.ndarray | None = None
+    goal_filter: Callable[[int, np.ndarray], np.ndarray] | None = None
 
     def frame(self, index: int) -> np.ndarray:
         """(4, 4) frame of cloud `index` (identity when none was given)."""
         if self.world_from_obj is None:
             return np.eye(4)
         return np.asarray(self.world_from_obj[index], dtype=np.float64)
+
+    def keep(self, index: int, world_from_obj: np.ndarray) -> np.ndarray:
+        """(C,) bool: which of the (C, 4, 4) candidate goal poses of object `index` the goal filter keeps."""
+        poses = np.asarray(world_from_obj, dtype=np.float64).reshape(-1, 4, 4)
+        if self.goal_filter is None or len(poses) == 0:
+            return np.ones(len(poses), dtype=bool)
+        keep = np.asarray(self.goal_filter(index, poses), dtype=bool).reshape(-1)
+        if keep.shape != (len(poses),):
+            raise ValueError(f"goal_filter returned shape {keep.shape} for {len(poses)} poses")
+        return keep
 
 
 @dataclasses.dataclass(frozen=True)
@@ -171,6 +184,18 @@ def check_obstacles(obstacles: np.ndarray | None) -> np.ndarray:
         return np.zeros((0, 3))
     array = np.asarray(obstacles, dtype=np.float64).reshape(-1, 3)
     return array[np.all(np.isfinite(array), axis=1)]
+
+
+def filter_goals(goals: list[Goal], state: TaskState) -> list[Goal]:
+    """The goals that `state.goal_filter` keeps (all when it is None), in order."""
+    if state.goal_filter is None or not goals:
+        return goals
+    keep = {}
+    for index in sorted({g.object_index for g in goals}):
+        mine = [k for k, g in enumerate(goals) if g.object_index == index]
+        flags = state.keep(index, np.stack([goals[k].world_from_obj for k in mine]))
+        keep.update(zip(mine, flags, strict=True))
+    return [g for k, g in enumerate(goals) if keep[k]]
 
 
 def sort_goals(goals: list[Goal]) -> list[Goal]:

@@ -26,6 +26,7 @@ from gpp.tasks.base import (
     TaskState,
     check_clouds,
     check_obstacles,
+    filter_goals,
     sort_goals,
 )
 from gpp.tasks.placement import rigid, yaw_rotation
@@ -126,7 +127,7 @@ def plan_goals(
                 turn = rotation @ box_from_world[:3, :3]
                 displacement = rigid(turn, target - turn @ world_from_box[:3, 3])
                 goals.append(Goal(displacement @ state.frame(i), float(rank), i))
-    return sort_goals(goals)
+    return sort_goals(filter_goals(goals, state))
 
 
 def judge_row(

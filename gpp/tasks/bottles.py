@@ -19,7 +19,16 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from gpp.frames import TABLE_Z
-from gpp.tasks.base import EpisodeTruth, Goal, Task, TaskConfig, TaskState, check_clouds, check_obstacles
+from gpp.tasks.base import (
+    EpisodeTruth,
+    Goal,
+    Task,
+    TaskConfig,
+    TaskState,
+    check_clouds,
+    check_obstacles,
+    filter_goals,
+)
 from gpp.tasks.placement import rigid, rotation_between, yaw_rotation
 
 
@@ -216,7 +225,7 @@ def plan_goals(
             for yaw in rng.uniform(0.0, 2.0 * np.pi, config.yaw_goals):
                 displacement = upright_displacement(axis, bottom, coaster.top_centre, float(yaw))
                 goals.append(Goal(displacement @ state.frame(i), 0.0, i))
-    return goals
+    return filter_goals(goals, state)
 
 
 def judge(truth: EpisodeTruth, config: BottlesConfig | None = None) -> dict[str, Any]:

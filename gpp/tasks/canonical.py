@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
-from gpp.tasks.base import EpisodeTruth, Goal, Task, TaskConfig, TaskState, check_clouds
+from gpp.tasks.base import EpisodeTruth, Goal, Task, TaskConfig, TaskState, check_clouds, filter_goals
 from gpp.tasks.placement import rigid
 from gpp.transforms import np_invert
 
@@ -98,7 +98,7 @@ def plan_goals(
     for index, match in enumerate(matches):
         displacement = target @ np_invert(poses[match])
         goals.append(Goal(world_from_obj=displacement @ state.frame(index), cost=0.0, object_index=index))
-    return goals
+    return filter_goals(goals, state)
 
 
 def rotation_angle_deg(rotation: np.ndarray) -> float:

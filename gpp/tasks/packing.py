@@ -29,7 +29,7 @@ from gpp.tasks.base import (
     check_obstacles,
     sort_goals,
 )
-from gpp.tasks.placement import facet_down_rotation, support_facets, yaw_rotation
+from gpp.tasks.placement import facet_down_rotation, support_facets
 from gpp.transforms import np_random_rotation
 
 
@@ -132,17 +132,23 @@ def lowering_offsets(heights: np.ndarray, points: np.ndarray, config: PackingCon
 # ----------------------------------------------------------------------------------------- placement sampling
 
 
-def _rotations(normals: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
-    """(count, 3, 3) rotations turning a random one of the (F, 3) facet normals down, then a random yaw
-    (uniform random rotations when there is no facet)."""
-    out = np.empty((count, 3, 3))
-    for k in range(count):
-        if len(normals):
-            down = facet_down_rotation(normals[rng.integers(len(normals))])
-            out[k] = yaw_rotation(rng.uniform(0.0, 2.0 * np.pi)) @ down
-        else:
-            out[k] = np_random_rotation(rng)
-    return out
+def facet_rotations(cloud: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) rotations turning each stable support facet of the cloud's hull down (-z)."""
+    normals, _ = support_facets(cloud)
+    return np.array([facet_down_rotation(n) for n in normals]).reshape(-1, 3, 3)
+
+
+def _rotations(downs: np.ndarray, count: int, rng: np.random.Generator) -> np.ndarray:
+    """(count, 3, 3): a random one of the (F, 3, 3) facet-down rotations, then a random yaw (uniform random
+    rotations when there is no facet)."""
+    if len(downs) == 0:
+        return np.array([np_random_rotation(rng) for _ in range(count)]).reshape(-1, 3, 3)
+    chosen = downs[rng.integers(len(downs), size=count)]
+    yaw = rng.uniform(0.0, 2.0 * np.pi, count)
+    c, s = np.cos(yaw), np.sin(yaw)
+    yaws = np.zeros((count, 3, 3))
+    yaws[:, 0, 0], yaws[:, 0, 1], yaws[:, 1, 0], yaws[:, 1, 1], yaws[:, 2, 2] = c, -s, s, c, 1.0
+    return yaws @ chosen
 
 
 def sample_placements(
@@ -151,22 +157,22 @@ def sample_placements(
     count: int,
     rng: np.random.Generator,
     config: PackingConfig,
-    facet_normals: np.ndarray | None = None,
+    downs: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Random placements of one cloud into the box, lowered onto the heightmap.
 
     cloud: (N, 3) world frame [m]. heights: box heightmap (see `heightmap`).
-    facet_normals: (F, 3) the cloud's stable support facets (`support_facets`), computed when None.
+    downs: (F, 3, 3) the cloud's facet-down rotations (`facet_rotations`), computed when None.
     Returns displacements (C, 4, 4) world-frame transforms taking the cloud to each placement, and tops (C,)
     the world z of each placed cloud's highest point; C <= count (orientations too wide for the box are
     dropped).
     """
     centroid = cloud.mean(axis=0)
     centred = cloud - centroid
-    if facet_normals is None:
-        facet_normals, _ = support_facets(cloud)
-    rotations = _rotations(facet_normals, count, rng)
-    rotated = np.einsum("cij,nj->cni", rotations, centred)  # (C, N, 3)
+    if downs is None:
+        downs = facet_rotations(cloud)
+    rotations = _rotations(downs, count, rng)
+    rotated = centred @ rotations.transpose(0, 2, 1)  # (C, N, 3)
     lower, upper = box_bounds(config)
     low = lower + config.wall_margin - rotated[..., :2].min(axis=1)
     high = upper - config.wall_margin - rotated[..., :2].max(axis=1)
@@ -186,28 +192,54 @@ def sample_placements(
     return displacements, tops
 
 
-def _apply(displacement: np.ndarray, points: np.ndarray) -> np.ndarray:
-    return points @ displacement[:3, :3].T + displacement[:3, 3]
+def _add_to_heightmaps(heights: np.ndarray, points: np.ndarray, config: PackingConfig) -> np.ndarray:
+    """Batched `add_to_heightmap`: (B, nx, ny) heightmaps, (B, N, 3) world points added to each."""
+    added = np.full_like(heights, -np.inf)
+    ix, iy = _cells(points, config)
+    batch = np.broadcast_to(np.arange(len(heights))[:, None], ix.shape)
+    np.maximum.at(added, (batch, ix, iy), points[..., 2])
+    return np.maximum(heights, maximum_filter(added, size=(1, 3, 3), mode="constant", cval=-np.inf))
 
 
-def _greedy_final_height(
+def _greedy_final_heights(
     heights: np.ndarray,
     others: list[tuple[np.ndarray, np.ndarray]],
     rng: np.random.Generator,
     config: PackingConfig,
-) -> float:
-    """World z of the top after placing `others` ((cloud, facet normals) pairs, world) greedily in random
-    order, each at the lowest-top of a few sampled placements."""
-    top = float(heights.max())
+) -> np.ndarray:
+    """(B,) world z of the top after placing `others` ((cloud, facet-down rotations) pairs, world) greedily
+    into each of the (B, nx, ny) heightmaps: in one random order, each object at the lowest top of
+    `rollout_samples` sampled placements (the reference code's random greedy packing)."""
+    batch, samples = len(heights), config.rollout_samples
+    tops = heights.reshape(batch, -1).max(axis=1)
+    lower, upper = box_bounds(config)
+    rows = np.arange(batch)
+    owner = np.repeat(rows, samples)[:, None]
     for index in rng.permutation(len(others)):
-        cloud, normals = others[index]
-        displacements, tops = sample_placements(cloud, heights, config.rollout_samples, rng, config, normals)
-        if len(tops) == 0:
+        cloud, downs = others[index]
+        centred = cloud - cloud.mean(axis=0)
+        rotated = centred @ _rotations(downs, batch * samples, rng).transpose(0, 2, 1)  # (B*S, N, 3)
+        low = lower + config.wall_margin - rotated[..., :2].min(axis=1)
+        high = upper - config.wall_margin - rotated[..., :2].max(axis=1)
+        fits = np.all(low <= high, axis=1)
+        xy = rng.uniform(low, np.maximum(low, high))
+        z = config.box_floor_z - rotated[..., 2].min(axis=1)
+        placed = rotated + np.concatenate([xy, z[:, None]], axis=1)[:, None, :]
+        ix, iy = _cells(placed, config)
+        lift = np.max(heights[owner, ix, iy] - placed[..., 2], axis=1)
+        candidate_tops = np.where(fits, placed[..., 2].max(axis=1) + lift, np.inf).reshape(batch, samples)
+        best = np.argmin(candidate_tops, axis=1)
+        best_tops = candidate_tops[rows, best]
+        ok = np.isfinite(best_tops)
+        if not np.any(ok):
             continue
-        best = int(np.argmin(tops))
-        heights = add_to_heightmap(heights, _apply(displacements[best], cloud), config)
-        top = max(top, float(tops[best]))
-    return top
+        chosen = placed.reshape(batch, samples, -1, 3)[rows, best]
+        chosen[..., 2] += lift.reshape(batch, samples)[rows, best][:, None]
+        updated = _add_to_heightmaps(heights[ok], chosen[ok], config)
+        heights = heights.copy()
+        heights[ok] = updated
+        tops = np.where(ok, np.maximum(tops, np.where(ok, best_tops, -np.inf)), tops)
+    return tops
 
 
 def plan_goals(
@@ -222,8 +254,9 @@ def plan_goals(
     completed_clouds: n clouds (N_i, 3), world frame [m]; clouds whose mean lies over the box interior count
         as packed already: they get no goal and join the contents.
     obstacles: (M, 3) world points; those over the box interior form the contents the goals are lowered onto.
-    Returns up to config.max_goals goals (config.goals_per_object per object), cost = estimated packing height
-    [cm] above the box floor.
+    state.goal_filter, if set, drops candidate placements before scoring (the issue's "kept only if some
+    sampled grasp reaches them"). Returns up to config.max_goals goals (config.goals_per_object per object),
+    cost = estimated packing height [cm] above the box floor.
     """
     config = config or default_config()
     clouds = check_clouds(completed_clouds)
@@ -236,7 +269,7 @@ def plan_goals(
             unpacked.append(index)
     heights = heightmap(np.concatenate(contents), config)
     current_top = float(heights.max())
-    normals = {index: support_facets(clouds[index])[0] for index in unpacked}
+    downs = {index: facet_rotations(clouds[index]) for index in unpacked}
     sparse = {}
     for index in unpacked:
         take = min(len(clouds[index]), config.rollout_points)
@@ -245,19 +278,23 @@ def plan_goals(
     goals: list[Goal] = []
     for index in unpacked:
         displacements, tops = sample_placements(
-            clouds[index], heights, config.candidates_per_object, rng, config, normals[index]
+            clouds[index], heights, config.candidates_per_object, rng, config, downs[index]
         )
+        frame = state.frame(index)
+        kept = state.keep(index, displacements @ frame)
+        displacements, tops = displacements[kept], tops[kept]
         if len(tops) == 0:
             continue
         finals = np.maximum(tops, current_top)
         if config.lookahead:
-            others = [(sparse[other], normals[other]) for other in unpacked if other != index]
-            for k, displacement in enumerate(displacements):
-                after = add_to_heightmap(heights, _apply(displacement, sparse[index]), config)
-                finals[k] = max(finals[k], _greedy_final_height(after, others, rng, config))
+            others = [(sparse[other], downs[other]) for other in unpacked if other != index]
+            moved = (
+                sparse[index] @ displacements[:, :3, :3].transpose(0, 2, 1) + displacements[:, None, :3, 3]
+            )
+            after = _add_to_heightmaps(np.broadcast_to(heights, (len(tops), *heights.shape)), moved, config)
+            finals = np.maximum(finals, _greedy_final_heights(after, others, rng, config))
         costs_cm = 100.0 * (finals - config.box_floor_z)
         order = np.lexsort((tops, costs_cm))[: config.goals_per_object]
-        frame = state.frame(index)
         goals += [Goal(displacements[k] @ frame, float(costs_cm[k]), index) for k in order]
     return sort_goals(goals)[: config.max_goals]
 

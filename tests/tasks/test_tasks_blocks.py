@@ -88,3 +88,10 @@ def test_judge_row_order_and_orientation() -> None:
     away[1, 0, 3] = 0.40  # still in the workspace
     verdict = blocks.judge_row(extents, away)
     assert verdict["n_in_row"] == 2 and not verdict["task_success"]
+
+
+def test_goal_filter_applies(rng: np.random.Generator) -> None:
+    state = TaskState(goal_filter=lambda index, poses: np.full(len(poses), index != 1))
+    goals = blocks.plan_goals(_clouds(), None, state, rng)
+    assert {g.object_index for g in goals} == {0, 2}
+    assert [g.cost for g in goals] == [1.0] * 8 + [2.0] * 8  # ranks are over all unplaced blocks

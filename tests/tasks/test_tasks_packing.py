@@ -127,3 +127,20 @@ def test_judge_packing_height_and_membership() -> None:
     assert verdict["packing_height_m"] == pytest.approx(0.10)
     assert not verdict["task_success"]
     assert packing.packing_height(EpisodeTruth(points[:1], poses[2:])) == 0.0
+
+
+def test_goal_filter_keeps_only_reachable_placements(rng: np.random.Generator) -> None:
+    from gpp.tasks.reachability import grasp_reachability_filter
+
+    clouds = _clouds(rng, 2)
+    hands = {0: np.tile(np.eye(4), (3, 1, 1)), 1: np.zeros((0, 4, 4))}  # object 1 has no grasp
+
+    def feasible(obj_from_hand: np.ndarray, world_from_obj: np.ndarray) -> np.ndarray:
+        # A stand-in for the robot: only the half of the box nearer the robot (larger x) is reachable.
+        reach = world_from_obj[:, 0, 3] > CONFIG.box_xy[0]
+        return np.broadcast_to(reach, (len(obj_from_hand), len(world_from_obj)))
+
+    state = TaskState(goal_filter=grasp_reachability_filter(hands, feasible))
+    goals = packing.plan_goals(clouds, None, state, rng, CONFIG)
+    assert goals and {g.object_index for g in goals} == {0}
+    assert all(g.world_from_obj[0, 3] > CONFIG.box_xy[0] for g in goals)
