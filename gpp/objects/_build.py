@@ -93,7 +93,21 @@ def section_points(
     )
 
 
-@dataclasses.dataclass
+def _counter_clockwise(polygon: np.ndarray) -> np.ndarray:
+    """The (P, 2) polygon with positive signed area (manifold3d fills counter-clockwise contours)."""
+    x, y = polygon[:, 0], polygon[:, 1]
+    area = 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y)
+    return polygon if area > 0 else polygon[::-1]
+
+
+def _revolve(polygon: np.ndarray, segments: int, scale_y: float, x: float, y: float) -> manifold3d.Manifold:
+    solid = manifold3d.Manifold.revolve(manifold3d.CrossSection([_counter_clockwise(polygon)]), segments)
+    if scale_y != 1.0:
+        solid = solid.scale([1.0, scale_y, 1.0])
+    return solid.translate([x, y, 0.0])
+
+
+@dataclasses.dataclass(frozen=True)
 class Profile:
     """A surface of revolution about the vertical axis through (x, y): samples of height and radii.
 
@@ -112,9 +126,8 @@ class Profile:
     merge_tolerance: float = 0.03  # merge vertical bands whose joint hull adds <= this fraction of volume
 
     def __post_init__(self) -> None:
-        self.z = np.asarray(self.z, float)
-        self.r_out = np.asarray(self.r_out, float)
-        self.r_in = np.asarray(self.r_in, float)
+        for name in ("z", "r_out", "r_in"):
+            object.__setattr__(self, name, np.asarray(getattr(self, name), dtype=float))
         if not (self.z.shape == self.r_out.shape == self.r_in.shape) or np.any(np.diff(self.z) < 0):
             raise ValueError("profile samples must share one shape and z must be non-decreasing")
         if np.any(self.r_in >= self.r_out - 1e-9) or np.any(self.r_in < 0):
@@ -125,9 +138,7 @@ class Profile:
     def polygon(self) -> np.ndarray:
         """(P, 2) closed (r, z) polygon, counter-clockwise, outer side up and inner side (or axis) down."""
         outer = list(zip(self.r_out, self.z, strict=True))
-        inner = []
-        for r, z in zip(self.r_in[::-1], self.z[::-1], strict=True):
-            inner.append((r, z))
+        inner = list(zip(self.r_in[::-1], self.z[::-1], strict=True))
         # consecutive points on the axis are collinear: keep only the first and last of each run
         polygon = outer + inner
         kept: list[tuple[float, float]] = []
@@ -140,15 +151,11 @@ class Profile:
             if kept and np.allclose(kept[-1], point):
                 continue
             kept.append(point)
-        poly = np.asarray(kept, float)
-        area = 0.5 * np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
-        return poly if area > 0 else poly[::-1]
+        return _counter_clockwise(np.asarray(kept, float))
 
     def manifold(self) -> manifold3d.Manifold:
-        solid = manifold3d.Manifold.revolve(manifold3d.CrossSection([self.polygon()]), self.segments)
-        if self.scale_y != 1.0:
-            solid = solid.scale([1.0, self.scale_y, 1.0])
-        return solid.translate([self.x, self.y, 0.0])
+        """The revolved solid (cavity included) as a manifold3d solid, model units."""
+        return _revolve(self.polygon(), self.segments, self.scale_y, self.x, self.y)
 
     def cavity(self) -> manifold3d.Manifold | None:
         """The open cavity (r < r_in, extended 1 m above the top) as a solid to subtract, or None."""
@@ -160,13 +167,7 @@ class Profile:
         pts = [(0.0, bottom)] + [(self.r_in[k], self.z[k]) for k in hollow]
         top = self.z[hollow[-1]] + 1.0
         pts += [(self.r_in[hollow[-1]], top), (0.0, top)]
-        poly = np.asarray(pts[::-1])  # clockwise as listed; reversed is counter-clockwise
-        area = 0.5 * np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
-        poly = poly if area > 0 else poly[::-1]
-        solid = manifold3d.Manifold.revolve(manifold3d.CrossSection([poly]), self.segments)
-        if self.scale_y != 1.0:
-            solid = solid.scale([1.0, self.scale_y, 1.0])
-        return solid.translate([self.x, self.y, 0.0])
+        return _revolve(np.asarray(pts), self.segments, self.scale_y, self.x, self.y)
 
     def _place(self, points: np.ndarray) -> np.ndarray:
         return points * np.array([1.0, self.scale_y, 1.0]) + np.array([self.x, self.y, 0.0])
@@ -261,12 +262,8 @@ class ShapeBuilder:
         self.hulls.append(np.concatenate([np.asarray(p, float) for p in point_sets]))
         self.clips.append(keep_x_above)
 
-    def chain(self, sections: list[np.ndarray]) -> None:
-        """Add the hulls of consecutive cross-sections (a bent tube: handle, neck, tail)."""
-        for a, b in zip(sections[:-1], sections[1:], strict=True):
-            self.hull(a, b)
-
     def revolve(self, profile: Profile) -> None:
+        """Add a surface of revolution (its cavity, if any, is cut from every hull as well)."""
         self.profiles.append(profile)
 
     def centroid_estimate(self) -> np.ndarray:
