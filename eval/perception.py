@@ -34,6 +34,7 @@ class Args:
     seed: int = 100  # evaluation scenes' seed (training used 0 and 1)
     speed: bool = True  # measure inference speed
     speed_only: bool = False  # skip the splits, only measure speed
+    random_weights: bool = False  # speed of freshly initialised full-size networks (no checkpoint needed)
     max_segments: int = 2000  # cap on completion samples per split (CPU time)
 
 
@@ -47,8 +48,17 @@ def main(args: Args) -> int:
     from gpp.perception.data import DataConfig, generate_dataset, load_dataset
     from gpp.perception.evaluate import completion_report, inference_speed, segmentation_report
 
-    segmenter = load_checkpoint(args.segmenter or default_weights("segmentation", args.task), "segmentation")
-    completer = load_checkpoint(args.completer or default_weights("completion", args.task), "completion")
+    if args.random_weights:
+        from gpp.perception.completion import CompletionConfig, init_completer
+        from gpp.perception.segmentation import SegmentationConfig, init_segmenter
+
+        segmenter = init_segmenter(SegmentationConfig.for_task(args.task))
+        completer = init_completer(CompletionConfig.for_task(args.task))
+    else:
+        segmenter = load_checkpoint(
+            args.segmenter or default_weights("segmentation", args.task), "segmentation"
+        )
+        completer = load_checkpoint(args.completer or default_weights("completion", args.task), "completion")
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict = {
         "segmenter": str(args.segmenter or default_weights("segmentation", args.task)),

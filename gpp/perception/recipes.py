@@ -87,8 +87,8 @@ def _full() -> Recipe:
         completion=CompletionConfig.for_task("packing"),
         train_data=data,
         validation_data=dataclasses.replace(data, num_shards=16, seed=1),
-        segmentation_training=TrainConfig(steps=12000, batch_size=32, steps_per_call=100, max_seconds=110.0),
-        shape_training=TrainConfig(steps=16000, batch_size=32, steps_per_call=100, max_seconds=100.0),
+        segmentation_training=TrainConfig(steps=12000, batch_size=32, steps_per_call=100, max_seconds=105.0),
+        shape_training=TrainConfig(steps=16000, batch_size=32, steps_per_call=100, max_seconds=95.0),
         uncertainty_training=TrainConfig(steps=6000, batch_size=32, steps_per_call=100, max_seconds=30.0),
         data_time_budget_s=110.0,
     )
