@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -148,7 +149,7 @@ def make_obstacles(
     return out
 
 
-def no_obstacles(n: int = 8) -> np.ndarray:
+def no_obstacles(n: int = 256) -> np.ndarray:
     """(n, 3) padding-only obstacle array: nothing but the table (and box) to collide with."""
     return np.full((n, 3), FAR_AWAY, np.float32)
 
@@ -363,10 +364,15 @@ def arm_collision_free(
             jnp.asarray(np.array([g_start, g_end]), q.dtype) @ world_from_hand[:3, :3].T
             + world_from_hand[:3, 3]
         )
-        for i, j in _SELF_PAIRS:
-            seg_b, r_b = (g, g_radius) if j == "gripper" else (segments[j], radii[j])
-            d2 = _segment_segment_sq(segments[i, 0], segments[i, 1], seg_b[0], seg_b[1])
-            ok &= d2 > (radii[i] + r_b + config.self_margin) ** 2
+        # Pair table: the gripper capsule is appended as index C of an extended capsule list.
+        all_segments = jnp.concatenate([segments, g[None]], axis=0)
+        all_radii = jnp.concatenate([radii, jnp.asarray([g_radius], q.dtype)])
+        first = jnp.asarray([i for i, _ in _SELF_PAIRS])
+        second = jnp.asarray([len(ARM_CAPSULES) if j == "gripper" else j for _, j in _SELF_PAIRS])
+        d2 = jax.vmap(lambda a, b: _segment_segment_sq(a[0], a[1], b[0], b[1]))(
+            all_segments[first], all_segments[second]
+        )
+        ok &= jnp.all(d2 > (all_radii[first] + all_radii[second] + config.self_margin) ** 2)
     return ok
 
 
@@ -393,21 +399,24 @@ def collision_free(
     """Batched: q (..., 6) [rad] -> (...,) bool collision-free. obstacles (N,3) world [m] shared by all.
 
     Configurations are checked `batch_size` at a time (lax.map) so that the (batch, N, capsules) work
-    arrays stay small whatever the number of configurations.
+    arrays stay small whatever the number of configurations. Jitted once per shape and config.
     """
     q = jnp.asarray(q)
     if not jnp.issubdtype(q.dtype, jnp.floating):
         q = q.astype(jnp.float32)
-    obstacles = jnp.asarray(obstacles, q.dtype)
-    attached = None if attached_hand is None else jnp.asarray(attached_hand, q.dtype)
     flat = q.reshape(-1, 6)
     n = flat.shape[0]
     batch = max(1, min(batch_size, n))
-    padded = pad_to_multiple(flat, batch)
-    out = jax.lax.map(
-        lambda x: config_collision_free(x, obstacles, config, attached), padded, batch_size=batch
-    )
+    obstacles = jnp.asarray(obstacles, q.dtype)
+    attached = None if attached_hand is None else jnp.asarray(attached_hand, q.dtype)
+    out = _collision_free_flat(pad_to_multiple(flat, batch), obstacles, attached, config, batch)
     return out[:n].reshape(q.shape[:-1])
+
+
+@partial(jax.jit, static_argnames=("config", "batch_size"))
+def _collision_free_flat(q, obstacles, attached, config, batch_size):
+    check = lambda x: config_collision_free(x, obstacles, config, attached)  # noqa: E731
+    return jax.lax.map(check, q, batch_size=batch_size)
 
 
 def pad_to_multiple(rows: jnp.ndarray, multiple: int) -> jnp.ndarray:

@@ -108,14 +108,15 @@ def ik_single(world_from_flange: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]
     psi = jnp.arctan2(p05[1], p05[0])
     q1s = jnp.stack([psi + phi + math.pi / 2, psi - phi + math.pi / 2])
 
-    sols, oks = [], []
-    for q1 in (q1s[0], q1s[1]):
+    # The three binary branches are vmapped (not unrolled) to keep the compiled program small.
+    def shoulder_branch(q1):
         s1, c1 = jnp.sin(q1), jnp.cos(q1)
         # Wrist 2: the flange position along the shoulder axis.
         ratio5 = (t[0, 3] * s1 - t[1, 3] * c1 - d4) / d6
         ok5 = jnp.abs(ratio5) <= 1.0 + eps
         q5a = jnp.arccos(jnp.clip(ratio5, -1.0, 1.0))
-        for q5 in (q5a, -q5a):
+
+        def wrist_branch(q5):
             s5 = jnp.sin(q5)
             # Wrist 3 from the flange axes in the shoulder-rotated frame; undefined at s5 = 0.
             x, y = t[:3, 0], t[:3, 1]
@@ -133,7 +134,8 @@ def ik_single(world_from_flange: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]
             cos3 = (n13 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
             ok3 = jnp.abs(cos3) <= 1.0 + eps
             q3a = jnp.arccos(jnp.clip(cos3, -1.0, 1.0))
-            for q3 in (q3a, -q3a):
+
+            def elbow_branch(q3):
                 norm13 = jnp.sqrt(jnp.maximum(n13, eps * eps))
                 q2 = -jnp.arctan2(p13[1], -p13[0]) + jnp.arcsin(
                     jnp.clip(a3 * jnp.sin(q3) / norm13, -1.0, 1.0)
@@ -142,10 +144,16 @@ def ik_single(world_from_flange: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]
                 t23 = _dh(q3, 0.0, a3, UR5_ALPHA[2])
                 t34 = _inv(t12 @ t23) @ t14
                 q4 = jnp.arctan2(t34[1, 0], t34[0, 0])
-                sols.append(jnp.stack([q1, q2, q3, q4, q5, q6]))
-                oks.append(ok1 & ok5 & ok3)
-    solutions = _wrap(jnp.stack(sols))
-    branch_ok = jnp.stack(oks) & jnp.all(jnp.isfinite(solutions), axis=1)
+                return jnp.stack([q1, q2, q3, q4, q5, q6])
+
+            return jax.vmap(elbow_branch)(jnp.stack([q3a, -q3a])), jnp.stack([ok3, ok3])
+
+        sols, ok = jax.vmap(wrist_branch)(jnp.stack([q5a, -q5a]))
+        return sols.reshape(4, 6), (ok & ok5).reshape(4)
+
+    sols, oks = jax.vmap(shoulder_branch)(q1s)
+    solutions = _wrap(sols.reshape(8, 6))
+    branch_ok = (oks.reshape(8) & ok1) & jnp.all(jnp.isfinite(solutions), axis=1)
     # Numerical guard near branch limits (clipped acos): keep only solutions whose FK matches.
     position_tol = 1e-7 if dtype == jnp.float64 else 2e-4
     rotation_tol = 1e-7 if dtype == jnp.float64 else 2e-3
@@ -178,22 +186,26 @@ def _batched(kernel, core_ndim: int):
     return wrapped
 
 
+@jax.jit
 def fk(q: jnp.ndarray) -> jnp.ndarray:
     """Joint angles (..., 6) [rad] -> world_from_flange (..., 4, 4)."""
     return _batched(fk_single, 1)(q)
 
 
+@jax.jit
 def ik(world_from_flange: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """world_from_flange (..., 4, 4) -> (solutions (..., 8, 6) [rad] in (-pi, pi], valid (..., 8) bool)."""
     return _batched(ik_single, 2)(world_from_flange)
 
 
+@jax.jit
 def fk_hand(q: jnp.ndarray) -> jnp.ndarray:
     """Joint angles (..., 6) [rad] -> world_from_hand (..., 4, 4) (gripper centre, DESIGN.md hand frame)."""
     flange = fk(q)
     return flange @ jnp.asarray(FLANGE_FROM_HAND, flange.dtype)
 
 
+@jax.jit
 def ik_hand(world_from_hand: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
     """world_from_hand (..., 4, 4) -> (solutions (..., 8, 6) [rad], valid (..., 8)) for the gripper centre."""
     world_from_hand = jnp.asarray(world_from_hand)
