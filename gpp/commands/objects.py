@@ -3,6 +3,8 @@
 Example: gpp objects --split test1 --out /tmp/test1   (or --objects DIR to check a folder of meshes)
 Writes DIR/<name>.obj per object (<category>_<index>.obj for generated sets), DIR/gallery.png and
 DIR/objects.json (name, category, source file, longest extent, volume, face and convex-part counts).
+With --parts, also DIR/parts/<name>.obj: the convex parts MJX collides (one OBJ object per part); for folder
+meshes that runs CoACD (seconds per mesh, cached by mesh hash for every later run).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ class Args:
     """Draw gallery.png."""
     columns: int = 10
     """Objects per gallery row."""
+    parts: bool = False
+    """Also write the convex parts for MJX to DIR/parts/<name>.obj (CoACD, cached, for folder meshes)."""
 
 
 def run(args: Args) -> int:
@@ -75,10 +79,25 @@ def run(args: Args) -> int:
                 progress.advance(task)
         else:
             objects = loaded
+        part_counts: dict[str, int] = {}
+        if args.parts:
+            import trimesh
+
+            from gpp.objects.decompose import convex_parts
+
+            (args.out / "parts").mkdir(exist_ok=True)
+            decompose = progress.add_task("convex parts", total=len(objects))
+            for obj in objects:
+                parts = convex_parts(obj)
+                scene = trimesh.Scene({f"part_{k}": part for k, part in enumerate(parts)})
+                scene.export(args.out / "parts" / f"{obj.name}.obj")
+                part_counts[obj.name] = len(parts)
+                progress.advance(decompose)
         write = progress.add_task("writing meshes", total=len(objects))
         summary = []
         for obj in objects:
             obj.mesh.export(args.out / f"{obj.name}.obj")
+            n_parts = part_counts.get(obj.name, None if obj.convex_parts is None else len(obj.convex_parts))
             summary.append(
                 {
                     "name": obj.name,
@@ -89,7 +108,7 @@ def run(args: Args) -> int:
                     "extents_m": [round(float(e), 6) for e in obj.mesh.extents],
                     "volume_m3": float(obj.mesh.volume),
                     "faces": len(obj.mesh.faces),
-                    "convex_parts": None if obj.convex_parts is None else len(obj.convex_parts),
+                    "convex_parts": n_parts,
                 }
             )
             progress.advance(write)

@@ -26,6 +26,7 @@ def test_objects_command_writes_meshes_gallery_and_summary(tmp_path, capsys):
             "2",
             "--out",
             str(out),
+            "--parts",
         ]
     )
     assert code == 0
@@ -44,6 +45,9 @@ def test_objects_command_writes_meshes_gallery_and_summary(tmp_path, capsys):
     assert reloaded.volume == pytest.approx(original.mesh.volume, rel=1e-4)
     np.testing.assert_allclose(reloaded.bounds, original.mesh.bounds, atol=1e-6)
     assert "wrote 4 objects" in capsys.readouterr().out
+    parts_file = (out / "parts" / "mug_1000.obj").read_text()
+    assert parts_file.count("\no part_") == len(original.convex_parts)
+    assert summary["objects"][2]["convex_parts"] == len(original.convex_parts)
 
 
 def test_objects_command_reads_a_folder(tmp_path):
