@@ -1,0 +1,92 @@
+"""Hand collision kernel vs the NumPy loop, and the grasp sampler's guarantees."""
+
+import jax
+import numpy as np
+from conftest import pose_from_axes
+
+from gpp.geometry.antipodal import DEFAULT_ANTIPODAL
+from gpp.geometry.cloud import voxel_downsample
+from gpp.geometry.collision import hand_below, hand_collides, hand_collides_batch
+from gpp.geometry.grasps import antipodal_pairs, sample_grasps
+from gpp.geometry.reference import np_antipodal, np_hand_collides
+from gpp.transforms import np_pose, np_random_rotation
+
+
+def test_collision_kernel_matches_numpy_loop(box):
+    points, _ = box
+    rng = np.random.default_rng(0)
+    poses = np.stack([np_pose(np_random_rotation(rng), rng.normal(0, 0.05, 3)) for _ in range(150)])
+    mask = np.ones(len(points), bool)
+    got = np.asarray(jax.jit(lambda p: hand_collides_batch(points, mask, p))(poses.astype(np.float32)))
+    want = np.array([np_hand_collides(points, pose) for pose in poses])
+    assert 10 < want.sum() < 140, "need both colliding and free poses"
+    assert np.array_equal(got, want)
+
+
+def test_point_in_a_finger_collides_and_in_the_closing_region_does_not():
+    pose = np.eye(4)
+    finger = np.array([[0.0, 0.045, 0.0]], np.float32)  # right finger spans y in [0.0425, 0.0525]
+    between = np.array([[0.0, 0.02, 0.0]], np.float32)
+    palm = np.array([[0.0, 0.0, 0.04]], np.float32)
+    one = np.ones(1, bool)
+    assert bool(hand_collides(finger, one, pose)) and bool(hand_collides(palm, one, pose))
+    assert not bool(hand_collides(between, one, pose))
+    assert not bool(hand_collides(finger, ~one, pose)), "masked points never collide"
+
+
+def test_hand_below_table():
+    assert bool(hand_below(np.eye(4), table_z=0.0))  # the fingers reach 3.75 cm below the hand origin
+    lifted = np_pose(np.eye(3), np.array([0.0, 0.0, 0.05]))
+    assert not bool(hand_below(lifted, table_z=0.0))
+
+
+def test_voxel_downsample_keeps_one_centroid_per_voxel():
+    points = np.array([[0.001, 0.001, 0.001], [0.003, 0.002, 0.001], [0.011, 0.0, 0.0]])
+    voxels = voxel_downsample(points, 0.005)
+    assert len(voxels) == 2
+    assert np.allclose(sorted(voxels[:, 0]), [0.002, 0.011], atol=1e-6)
+
+
+def test_antipodal_pairs_match_brute_force(box):
+    points, normals = box
+    points, normals = points[:120], normals[:120]
+    pairs = {tuple(p) for p in antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085, chunk=37)}
+    brute = set()
+    for i in range(len(points)):
+        for j in range(len(points)):
+            line = points[i] - points[j]
+            length = np.linalg.norm(line)
+            if 0 < length < 0.085:
+                line = line / length
+                if (
+                    line @ normals[i] >= DEFAULT_ANTIPODAL.cos_theta
+                    and -line @ normals[j] >= DEFAULT_ANTIPODAL.cos_theta
+                ):
+                    brute.add((i, j))
+    assert pairs == brute and len(pairs) > 0
+
+
+def test_sampled_grasps_are_antipodal_collision_free_and_seeded(box):
+    points, normals = box
+    a = sample_grasps(points, normals, 40, 7)
+    b = sample_grasps(points, normals, 40, 7)
+    assert len(a.world_from_hand) == 40
+    assert np.array_equal(a.world_from_hand, b.world_from_hand), "same seed, same grasps"
+    voxels = voxel_downsample(points, 0.005)
+    for pose in a.world_from_hand:
+        assert np_antipodal(points, normals, pose)[0]
+        assert not np_hand_collides(voxels, pose)
+        assert np.allclose(pose[:3, :3] @ pose[:3, :3].T, np.eye(3), atol=1e-9)
+    c = sample_grasps(points, normals, 40, 8)
+    assert not np.array_equal(a.world_from_hand, c.world_from_hand)
+
+
+def test_sampler_on_a_cloud_without_pairs_returns_nothing():
+    points = np.random.default_rng(0).normal(size=(50, 3)).astype(np.float32)
+    normals = np.tile([[0, 0, 1]], (50, 1)).astype(np.float32)  # all normals parallel: no antipodal pair
+    assert len(sample_grasps(points, normals, 10, 0).world_from_hand) == 0
+
+
+def test_pose_helper_is_right_handed():
+    pose = pose_from_axes([1, 0, 0], [0, 1, 0], [0, 0, 0])
+    assert np.allclose(pose, np.eye(4))
