@@ -58,18 +58,17 @@ def _markdown_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str
     return "\n".join(lines)
 
 
-def summary_markdown(summaries: Summaries, metrics: Sequence[str] | None = None) -> str:
-    """Metrics as rows, configurations as columns, 'mean ± se' cells, plus a row of sample counts."""
+def summary_markdown(
+    summaries: Summaries, metrics: Sequence[str] | None = None, episodes: Mapping[str, int] | None = None
+) -> str:
+    """Metrics as rows, configurations as columns, 'mean ± se' cells (the CSV has each sample size), and a
+    first row of episode counts when given."""
     names = _present_metrics(summaries, metrics)
     labels = list(summaries)
     rows = [[_metric_label(m), *[format_estimate(summaries[c].get(m), m) for c in labels]] for m in names]
-    counts = [
-        [
-            "n (per metric)",
-            *[", ".join(str(summaries[c][m].n) for m in names if m in summaries[c]) for c in labels],
-        ]
-    ]
-    return _markdown_table(["", *labels], rows + counts)
+    if episodes is not None:
+        rows.insert(0, ["Episodes", *[str(episodes.get(c, 0)) for c in labels]])
+    return _markdown_table(["", *labels], rows)
 
 
 def comparison_markdown(summaries: Summaries, paper: PaperTable, metrics: Sequence[str] | None = None) -> str:
@@ -193,13 +192,16 @@ def write_report(
     paper: PaperTable | None = None,
     comparisons: Sequence[Comparison] = (),
     notes: Sequence[str] = (),
+    episodes: Mapping[str, int] | None = None,
 ) -> dict[str, Path]:
-    """Write `<name>.md` (summary, ours vs paper, t-tests), `<name>.csv` and `<name>.png` under out_dir."""
+    """Write `<name>.md` (summary, ours vs paper, t-tests), `<name>.csv` and `<name>.png` under out_dir.
+
+    episodes: optional episode count per configuration label, shown as the tables' first row."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     parts = [f"# {title or name}", ""]
     parts += [*notes, ""] if notes else []
-    parts += ["## Ours", "", summary_markdown(summaries), ""]
+    parts += ["## Ours", "", summary_markdown(summaries, episodes=episodes), ""]
     if paper is not None:
         parts += [f"## Ours vs paper ({paper.source}; paper: {paper.episodes} episodes)", ""]
         parts += [comparison_markdown(summaries, paper), ""]
@@ -245,7 +247,6 @@ def write_experiment_report(
     summaries, comparisons, counts = experiment_summaries(experiment, episodes, steps)
     table = experiment.table
     notes = [
-        "Episodes per column (ours): " + ", ".join(f"{label} {n}" for label, n in counts.items()) + ".",
         "Columns: "
         + "; ".join(
             f"{c.label} = task {c.task}, split {c.split}, cost {c.cost}, perception {c.perception}"
@@ -261,6 +262,7 @@ def write_experiment_report(
         paper=table,
         comparisons=comparisons,
         notes=notes,
+        episodes=counts,
     )
     data = {
         "table": table.id,

@@ -176,6 +176,13 @@ class ResultsLog:
         self.path = Path(path)
         self._records, self._valid_bytes = read_records(self.path)
         self._repaired = False
+        self._done: dict[str, set[int]] = {}  # config key -> finished episodes (an index: resumption is O(1))
+        for record in self._records:
+            self._index(record)
+
+    def _index(self, record: dict[str, Any]) -> None:
+        if record["kind"] == "episode":
+            self._done.setdefault(config_key(record["config"]), set()).add(record["episode"])
 
     def _repair_tail(self) -> None:
         """Cut a truncated last line off and make the file end with a newline, before the first append."""
@@ -205,6 +212,7 @@ class ResultsLog:
             handle.flush()
             os.fsync(handle.fileno())
         self._records.append(record)
+        self._index(record)
 
     @staticmethod
     def new_attempt() -> str:
@@ -221,14 +229,11 @@ class ResultsLog:
 
     def done_episodes(self, config: Mapping[str, Any]) -> set[int]:
         """Indices of the episodes of `config` that are finished in the file."""
-        key = config_key(config)
-        return {
-            r["episode"] for r in self._records if r["kind"] == "episode" and config_key(r["config"]) == key
-        }
+        return set(self._done.get(config_key(config), set()))
 
     def is_done(self, config: Mapping[str, Any], episode: int) -> bool:
         """Whether episode `episode` of `config` is finished in the file (skip it when resuming)."""
-        return episode in self.done_episodes(config)
+        return episode in self._done.get(config_key(config), ())
 
     def episodes(self, config: Mapping[str, Any] | None = None) -> list[dict[str, Any]]:
         """Episode records of finished attempts (of one config, or all)."""

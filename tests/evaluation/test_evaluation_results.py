@@ -52,7 +52,8 @@ def test_config_key_is_canonical_and_json_is_plain() -> None:
 
 def test_append_and_resume(tmp_path) -> None:
     path = tmp_path / "results.jsonl"
-    write_fake_episodes(path, CONFIG, range(3), 0.5)
+    writer = write_fake_episodes(path, CONFIG, range(3), 0.5)
+    assert writer.done_episodes(CONFIG) == {0, 1, 2}  # the writer's own index follows its appends
     log = ResultsLog(path)
     assert log.done_episodes(CONFIG) == {0, 1, 2}
     assert log.is_done(CONFIG, 1) and not log.is_done(CONFIG, 3)
