@@ -1,8 +1,10 @@
 """Write an object set (a split, a task set or a mesh folder) as OBJ files plus a gallery PNG.
 
 Example: gpp objects --split test1 --out /tmp/test1   (or --objects DIR to check a folder of meshes)
+
 Writes DIR/<name>.obj per object (<category>_<index>.obj for generated sets), DIR/gallery.png and
 DIR/objects.json (name, category, source file, longest extent, volume, face and convex-part counts).
+
 With --parts, also DIR/parts/<name>.obj: the convex parts MJX collides (one OBJ object per part); for folder
 meshes that runs CoACD (seconds per mesh, cached by mesh hash for every later run).
 """
@@ -27,7 +29,7 @@ class Args:
     seed: int = 0
     """Generator seed of the set (the same seed always gives the same objects)."""
     categories: tuple[str, ...] = ()
-    """Only these categories of the split (default: all)."""
+    """Only these categories of the split (empty: all)."""
     per_category: int = 0
     """Only the first N instances of each category (0: all), for quick previews."""
     gallery: bool = True
