@@ -146,7 +146,7 @@ def write_bar_chart(
     if paper is not None:
         series = [item for label in labels for item in ((label, False), (label, True))]
     width = 0.8 / max(len(series), 1)
-    figure, axes = plt.subplots(figsize=(max(6.0, 1.2 * len(names) * max(len(labels), 1) ** 0.5 + 2), 4.0))
+    figure, axes = plt.subplots(figsize=(min(16.0, 3.0 + 1.6 * len(names)), 4.5))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     x = np.arange(len(names))
     for k, (label, is_paper) in enumerate(series):
@@ -176,7 +176,8 @@ def write_bar_chart(
     axes.set_ylim(0.0, 1.05)
     axes.set_ylabel("rate (mean ± standard error)")
     axes.set_title(title, fontsize=10)
-    axes.legend(fontsize=7, ncol=2)
+    axes.legend(fontsize=7, ncol=1 + len(series) // 16, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axes.grid(axis="y", alpha=0.3)
     figure.tight_layout()
     figure.savefig(path, dpi=120)
     plt.close(figure)
