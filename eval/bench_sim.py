@@ -86,9 +86,14 @@ def _drop_states(world: W.World, objects, batch: int, config: S.SceneConfig, see
 
 
 def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: bool, batch: int) -> dict:
+    """env-steps/s of the three simulators from the same drop states (B, nq).
+
+    The C references run at least 400 steps so that per-call set-up does not dominate their rate.
+    """
     model, nv = world.model, world.model.nv
     qvel = np.zeros((batch, nv))
     row: dict = {"batch": batch}
+    c_steps = max(steps, 400)
     # C MuJoCo, one scene at a time on one thread (rollout's C loop: no Python per step)
     n_single = min(batch, cap)
     single = P.PhysicsConfig("mujoco", n_threads=1)
@@ -101,7 +106,9 @@ def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: 
     pooled = P.PhysicsConfig("mujoco", n_threads=threads)
     P.simulate(model, qpos[: min(batch, threads)], qvel[: min(batch, threads)], 2, pooled)  # start the pool
     row["rollout_threads"] = threads
-    row["rollout_all_threads"] = batch * steps / _timed(lambda: P.simulate(model, qpos, qvel, steps, pooled))
+    row["rollout_all_threads"] = (
+        batch * c_steps / _timed(lambda: P.simulate(model, qpos, qvel, c_steps, pooled))
+    )
     # MJX: compile once, then time
     mjx_config = P.PhysicsConfig("mjx")
     start = time.perf_counter()

@@ -63,8 +63,9 @@ class SceneConfig:
     again from scratch (up to max_attempts). rest_*: an object is at rest when its speeds are below these
     and it moved less than rest_displacement over the last chunk. off_table_margin: an object whose centre
     ends farther than this outside the workspace (or below the table) is re-dropped.
-    scenes_per_object_set: consecutive scenes sharing one object sample (and fixtures): the MJX backend
-    batches scenes of one model, so larger groups mean fewer compilations on the GPU.
+    scenes_per_object_set: consecutive scenes sharing one object sample (and fixtures). MJX batches the
+    scenes of one model and compiles once per model, so None means 1 with C MuJoCo and all scenes of the
+    call with MJX.
     """
 
     physics: PhysicsConfig = PhysicsConfig()
@@ -78,17 +79,28 @@ class SceneConfig:
     drop_gap: float = 0.01  # m between the staggered objects (and above the table)
     off_table_margin: float = 0.0  # m: centres must stay over the workspace the camera sees
     max_redrops: int = 6  # per object and attempt
-    scenes_per_object_set: int = 1
+    scenes_per_object_set: int | None = None
     filter_far_fixtures: bool = True  # fixtures farther than 0.1 m from the workspace get no collisions
 
     def world_config(self) -> WorldConfig:
-        """The world settings used for settling (far fixtures filtered when asked)."""
-        if not self.filter_far_fixtures or self.world.fixture_region is not None:
-            return self.world
-        (x0, x1), (y0, y1), margin = frames.WORKSPACE_X, frames.WORKSPACE_Y, 0.1
-        return dataclasses.replace(
-            self.world, fixture_region=(x0 - margin, x1 + margin, y0 - margin, y1 + margin)
-        )
+        """The world settings used for settling: far fixtures filtered when asked, collision shape resolved
+        for the backend ("auto": hull with MJX, parts with C MuJoCo)."""
+        world = self.world
+        if world.collision_shape == "auto":
+            shape = "hull" if resolve_backend(self.physics.backend) == "mjx" else "parts"
+            world = dataclasses.replace(world, collision_shape=shape)
+        if self.filter_far_fixtures and world.fixture_region is None:
+            (x0, x1), (y0, y1), margin = frames.WORKSPACE_X, frames.WORKSPACE_Y, 0.1
+            world = dataclasses.replace(
+                world, fixture_region=(x0 - margin, x1 + margin, y0 - margin, y1 + margin)
+            )
+        return world
+
+    def group_size(self, n_scenes: int) -> int:
+        """Scenes per object sample (see scenes_per_object_set)."""
+        if self.scenes_per_object_set is not None:
+            return max(1, self.scenes_per_object_set)
+        return n_scenes if resolve_backend(self.physics.backend) == "mjx" else 1
 
 
 # ----------------------------------------------------------------------------------------------- objects
@@ -301,13 +313,14 @@ def make_scenes(
     objects_or_split: a list of ObjectModels to sample from, a split or task-set name of gpp.objects
     ("train", "test1", "test2", "bottles", ...; the bottles and blocks tasks replace a split by their own
     task set) or a folder of meshes. Scene i uses the random stream
-    (seed, i // scenes_per_object_set) for its objects and fixtures and (seed, i) for its drop poses.
+    (seed, i // group) for its objects and fixtures (group: SceneConfig.group_size) and (seed, i) for its
+    drop poses.
     """
     layout = task_layout(task)
     if n_scenes <= 0:
         raise GppError(f"n_scenes must be positive, got {n_scenes}")
     source = _object_source(objects_or_split, layout.object_kind, seed)
-    group = max(1, config.scenes_per_object_set)
+    group = config.group_size(n_scenes)
     pending: list[_Pending] = []
     worlds: dict[int, tuple[tuple[ObjectModel, ...], tuple[Fixture, ...], World]] = {}
     for index in range(n_scenes):

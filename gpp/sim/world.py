@@ -27,7 +27,7 @@ from gpp.transforms import np_matrix_to_quat
 
 OBJECT_CONTYPE, OBJECT_CONAFFINITY = 1, 1
 FIXTURE_CONTYPE, FIXTURE_CONAFFINITY = 2, 1
-COLLISION_SHAPES = ("parts", "hull")
+COLLISION_SHAPES = ("auto", "parts", "hull")
 TABLE_HALF_EXTENT = (0.75, 0.75)  # m, x and y half size of the table top, centred at the world origin
 
 
@@ -201,7 +201,10 @@ class WorldConfig:
     condim: int = 3
     joint_damping: float = 0.002  # N s/m on every free dof: bleeds off slow rolling so scenes come to rest
     max_hull_vertices: int = 64  # MuJoCo maxhullvert per part (DESIGN.md: <= 64 vertices per hull)
-    collision_shape: str = "parts"  # "parts": the convex decomposition; "hull": one convex hull per object
+    # "parts": the convex decomposition; "hull": one simplified convex hull per object (MJX pays per geom
+    # pair: 6 decomposed household objects make ~900 mesh pairs, 6 hulls 21); "auto": parts here, and
+    # gpp.sim.scenes picks hull when the physics backend is MJX
+    collision_shape: str = "auto"
     # Fixtures collide only if their footprint overlaps this (x_min, x_max, y_min, y_max) [m] region
     # (None: all). Settling over the workspace never touches the packing box, and MJX pays for every pair.
     fixture_region: tuple[float, float, float, float] | None = None
@@ -312,7 +315,7 @@ def _object_body(index: int, obj: ObjectModel, config: WorldConfig) -> tuple[str
     """(asset xml, body xml) of object `index` at the origin."""
     mass, com, inertia = object_inertia(obj, config)
     assets, geoms = [], []
-    if config.collision_shape == "hull":
+    if config.collision_shape == "hull":  # "auto" means parts unless the caller resolved it
         from gpp.objects.hulls import hull_mesh, simplify_hull_points
 
         parts: tuple[trimesh.Trimesh, ...] = (

@@ -106,3 +106,27 @@ def test_malformed_scene_files(packing_scenes, tmp_path, mutate, message):
         S.load_scene(tmp_path / "s")
     with pytest.raises(GppError, match="no scene file"):
         S.load_scene(tmp_path / "nowhere")
+
+
+def test_backend_dependent_defaults():
+    mjx = S.SceneConfig(physics=P.PhysicsConfig("mjx"))
+    cpu = S.SceneConfig(physics=P.PhysicsConfig("mujoco"))
+    assert mjx.world_config().collision_shape == "hull" and cpu.world_config().collision_shape == "parts"
+    assert mjx.group_size(8) == 8 and cpu.group_size(8) == 1
+    region = cpu.world_config().fixture_region
+    assert region[0] < frames.WORKSPACE_X[0] and region[1] > frames.WORKSPACE_X[1]
+    # the packing box is outside the region: it gets no collisions while settling
+    (scene,) = S.make_scenes("packing", primitive_pool(), 1, seed=0, config=cpu)
+    world, _ = S.scene_world(scene, cpu.world_config())
+    box = [g for g in range(world.model.ngeom) if world.model.geom_bodyid[g] == 0][1:]
+    assert len(box) == 5 and not world.model.geom_contype[box].any()
+
+
+@pytest.mark.slow
+def test_mjx_backend_settles_scenes():
+    config = S.SceneConfig(physics=P.PhysicsConfig("mjx"))
+    scenes = S.make_scenes("canonical", primitive_pool()[:1] * 5, 2, seed=4, config=config)
+    for scene in scenes:
+        assert _max_penetration(scene) < 0.002
+        z = scene.world_from_obj[:, 2, 3]
+        assert np.all(z > frames.TABLE_Z - 0.002)
