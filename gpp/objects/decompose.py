@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import trimesh
+from scipy.spatial import ConvexHull
 
 from gpp.objects.hulls import hull_mesh, simplify_hull_points
 from gpp.objects.model import ObjectModel
@@ -92,18 +93,52 @@ def coacd_parts(
     return [np.asarray(vertices, dtype=np.float64) for vertices, _faces in result]
 
 
+def merge_parts(parts: list[np.ndarray] | tuple[np.ndarray, ...], max_parts: int) -> list[np.ndarray]:
+    """Greedily merge convex parts (vertex sets (M_k, 3)) until at most max_parts remain.
+
+    Each step merges the pair whose joint hull adds the least volume over the two hulls (so neighbours merge
+    first and cavities fill last). The union only grows: every merged hull contains both pieces.
+    """
+    if max_parts < 1:
+        raise ValueError(f"max_parts must be >= 1, got {max_parts}")
+    pieces = [np.asarray(p, dtype=np.float64)[ConvexHull(p).vertices] for p in parts]
+    if len(pieces) <= max_parts:
+        return pieces
+    volumes = [ConvexHull(p).volume for p in pieces]
+
+    def cost(i: int, j: int) -> tuple[float, np.ndarray]:
+        joined = ConvexHull(np.concatenate([pieces[i], pieces[j]]))
+        return joined.volume - volumes[i] - volumes[j], joined.points[joined.vertices]
+
+    costs = {(i, j): cost(i, j) for i in range(len(pieces)) for j in range(i + 1, len(pieces))}
+    alive = set(range(len(pieces)))
+    while len(alive) > max_parts:
+        (i, j), (_, merged) = min(costs.items(), key=lambda item: item[1][0])
+        alive.discard(j)
+        pieces[i], volumes[i] = merged, ConvexHull(merged).volume
+        costs = {key: value for key, value in costs.items() if i not in key and j not in key}
+        for k in alive - {i}:
+            costs[(min(i, k), max(i, k))] = cost(min(i, k), max(i, k))
+    return [pieces[k] for k in sorted(alive)]
+
+
 def convex_parts(
     obj: ObjectModel,
     max_vertices: int = 64,
     cache_dir: str | Path | None = None,
     config: DecompositionConfig = DecompositionConfig(),
+    max_parts: int | None = None,
 ) -> tuple[trimesh.Trimesh, ...]:
     """Convex pieces whose union approximates obj.mesh, each with <= max_vertices vertices, model frame [m].
 
     Uses obj.convex_parts when the generator filled them; otherwise CoACD, cached on disk by obj.mesh_hash
     (cache_dir, default `default_cache_dir()`). Each CoACD hull is reduced to max_vertices by farthest-point
-    sampling of its vertices, since CoACD's max_ch_vertex is not a hard cap.
+    sampling of its vertices, since CoACD's max_ch_vertex is not a hard cap. max_parts: merge parts
+    (`merge_parts`) down to this many, for simulators that pay per geom pair (MJX).
     """
+    if max_parts is not None and obj.convex_parts is not None and len(obj.convex_parts) > max_parts:
+        merged = merge_parts([p.vertices for p in obj.convex_parts], max_parts)
+        return _simplified(merged, max_vertices)
     if obj.convex_parts is not None:
         if all(len(p.vertices) <= max_vertices for p in obj.convex_parts):
             return obj.convex_parts
@@ -117,6 +152,8 @@ def convex_parts(
         if parts:
             _save(path, parts)
         raw = [p.vertices for p in parts]
+    if max_parts is not None and len(raw) > max_parts:
+        raw = merge_parts(raw, max_parts)
     parts = _simplified(raw, max_vertices)
     if not parts:
         parts = (hull_mesh(simplify_hull_points(obj.mesh.vertices, max_vertices)),)

@@ -47,6 +47,31 @@ def test_parts_beyond_the_budget_are_simplified():
     assert sum(p.volume for p in parts) > 0.95 * obj.mesh.volume
 
 
+@pytest.mark.parametrize("category", ["bowl", "wine_glass"])
+def test_parts_merge_to_a_budget_and_keep_covering(category):
+    obj = generate(category, 1)
+    merged = convex_parts(obj, max_parts=8)
+    assert len(merged) == 8 < len(obj.convex_parts)
+    assert all(len(p.vertices) <= 64 and is_convex_mesh(p) for p in merged)
+    points, _ = trimesh.sample.sample_surface(obj.mesh, 400, seed=0)
+    assert distance_to_union(merged, points).max() <= 0.003
+    height = obj.mesh.extents[2]
+    assert not inside_any(merged, np.array([[0.0, 0.0, 0.75 * height]])).any()  # still a cavity at 8 parts
+    assert len(convex_parts(obj, max_parts=1)) == 1
+    assert convex_parts(obj, max_parts=100) is obj.convex_parts
+    with pytest.raises(ValueError):
+        decompose.merge_parts([p.vertices for p in obj.convex_parts], 0)
+
+
+def test_merging_prefers_neighbours():
+    """Two touching cubes and a far one: merging to two joins the touching pair."""
+    cube = trimesh.creation.box([0.01, 0.01, 0.01]).vertices
+    pieces = [cube, cube + [0.01, 0.0, 0.0], cube + [0.1, 0.0, 0.0]]
+    merged = decompose.merge_parts(pieces, 2)
+    spans = sorted(np.ptp(p[:, 0]) for p in merged)
+    np.testing.assert_allclose(spans, [0.01, 0.02])
+
+
 def test_simplify_hull_points_keeps_extremes():
     points = trimesh.creation.icosphere(subdivisions=3, radius=0.05).vertices
     reduced = simplify_hull_points(points, 64)
@@ -83,6 +108,7 @@ def test_coacd_decomposition_is_simplified_and_cached(tmp_path, monkeypatch):
     assert len(again) == len(parts)
     for p, q in zip(parts, again, strict=True):
         np.testing.assert_allclose(np.sort(p.vertices, axis=0), np.sort(q.vertices, axis=0))
+    assert len(convex_parts(obj, cache_dir=tmp_path, max_parts=1)) == 1
     bigger = convex_parts(obj, max_vertices=64, cache_dir=tmp_path)  # same cache, another vertex budget
     points, _ = trimesh.sample.sample_surface(obj.mesh, 300, seed=0)
     assert distance_to_union(bigger, points).max() <= 0.003
