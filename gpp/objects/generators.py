@@ -645,13 +645,13 @@ def generate(category: str, index: int, seed: int = 0) -> ObjectModel:
     return ObjectModel(
         name=f"{category}_{index}",
         category=category,
-        mesh=trimesh.Trimesh(vertices.copy(), faces.copy(), process=False),
+        mesh=trimesh.Trimesh(vertices.copy(), faces.astype(np.int64), process=False),
         source=None,
-        convex_parts=tuple(trimesh.Trimesh(v.copy(), f.copy(), process=False) for v, f in parts),
+        convex_parts=tuple(trimesh.Trimesh(v.copy(), f.astype(np.int64), process=False) for v, f in parts),
     )
 
 
-@functools.lru_cache(maxsize=4096)
+@functools.lru_cache(maxsize=2048)
 def _generate_arrays(
     category: str, index: int, seed: int
 ) -> tuple[np.ndarray, np.ndarray, tuple[tuple[np.ndarray, np.ndarray], ...]]:
@@ -678,6 +678,6 @@ def _generate_arrays(
         mesh, parts = builder.build(lambda extents: size / extents.max())
     return (
         np.asarray(mesh.vertices, dtype=np.float64),
-        np.asarray(mesh.faces, dtype=np.int64),
-        tuple((np.asarray(p.vertices, dtype=np.float64), np.asarray(p.faces, dtype=np.int64)) for p in parts),
+        np.asarray(mesh.faces, dtype=np.int32),
+        tuple((np.asarray(p.vertices, dtype=np.float64), np.asarray(p.faces, dtype=np.int32)) for p in parts),
     )
