@@ -25,6 +25,7 @@ from gpp.planning import astar as search
 from gpp.transforms import np_apply, np_invert
 
 PlacementKind = Literal["start", "temporary", "goal"]
+FEASIBILITY_MODES: tuple[str, ...] = ("lazy", "eager")
 
 
 # ---------------------------------------------------------------------------------------------- inputs
@@ -201,6 +202,10 @@ class PlannerConfig:
     motion_planning: bool = True  # check the plan with the motion planner, Section IV-B
     max_motion_failures: int = 25  # forbidden segments before giving up on an object (ours)
     exclude_moved_object: bool = True  # the moved object is not its own obstacle (ours)
+    # "lazy": check a regrasp-graph entry only when a candidate plan uses it (ours; same plans as "eager",
+    # see docs/planning.md); "eager": fill every new entry each iteration, as Algorithm 1 is written.
+    feasibility: str = "lazy"
+    feasibility_batch: int = 256  # entries per batched feasibility call in lazy mode (static shape; ours)
 
     def __post_init__(self) -> None:
         for name in ("iterations", "grasps_per_iteration", "max_depth"):
@@ -208,6 +213,12 @@ class PlannerConfig:
                 raise GppError(f"PlannerConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.temporary_places_per_iteration < 0:
             raise GppError("PlannerConfig.temporary_places_per_iteration must be >= 0")
+        if self.feasibility not in FEASIBILITY_MODES:
+            raise GppError(
+                f"unknown feasibility mode {self.feasibility!r}; valid modes: {', '.join(FEASIBILITY_MODES)}"
+            )
+        if self.feasibility_batch < 1:
+            raise GppError("PlannerConfig.feasibility_batch must be >= 1")
         if self.heuristic not in search.HEURISTICS:
             raise GppError(
                 f"unknown heuristic {self.heuristic!r}; valid heuristics: {', '.join(search.HEURISTICS)}"
@@ -256,8 +267,11 @@ class PlanStep:
 class PlanDiagnostics:
     """Counts and times of one `plan_regrasp` call (all objects together).
 
-    accelerator_time_s: time in the batched sampling, scoring and feasibility calls (blocked until ready).
+    accelerator_time_s: time in the batched sampling, scoring and feasibility calls (blocked until ready),
+    the sum of sampling_time_s, scoring_time_s and feasibility_time_s.
     host_time_s: A* and bookkeeping. motion_time_s: motion planning. iterations: per planned object.
+    feasible_entries: regrasp-graph entries known feasible; entries_checked: entries the feasibility test
+    ran on (lazy mode checks only those candidate plans use); searches: A* / first-plan runs.
     """
 
     iterations: tuple[int, ...] = ()
@@ -266,11 +280,16 @@ class PlanDiagnostics:
     places_sampled: int = 0
     places_valid: int = 0
     feasible_entries: int = 0
+    entries_checked: int = 0
+    feasibility_calls: int = 0
     expanded: int = 0
     searches: int = 0
     motion_queries: int = 0
     forbidden_segments: int = 0
     accelerator_time_s: float = 0.0
+    sampling_time_s: float = 0.0
+    scoring_time_s: float = 0.0
+    feasibility_time_s: float = 0.0
     host_time_s: float = 0.0
     motion_time_s: float = 0.0
     total_time_s: float = 0.0
@@ -331,8 +350,10 @@ class RegraspPlan:
 class _ObjectGraph:
     """Mutable host bookkeeping of one object's padded regrasp graph (static final size).
 
-    Columns: [start, T_max temporary, goals]; rows: G_max grasps. Unsampled/invalid rows and columns stay
-    infeasible, so the padded graph is exactly the graph of the samples drawn so far.
+    Columns: [start, T_max temporary, goals]; rows: G_max grasps. `candidate` marks the entries that exist
+    (valid sampled grasp x valid sampled placement); `known` those the feasibility test has run on, with the
+    answer in `feasible` and the configuration in `q`. The search sees candidates not yet known as feasible
+    (an optimistic graph); lazy mode checks them when a plan uses them.
     """
 
     object_index: int
@@ -343,11 +364,14 @@ class _ObjectGraph:
     grasp_valid: np.ndarray  # (G_max,) bool
     column_poses: np.ndarray  # (C, 4, 4) world_from_obj
     column_valid: np.ndarray  # (C,) bool
+    candidate: np.ndarray  # (G_max, C) bool
+    known: np.ndarray  # (G_max, C) bool
     feasible: np.ndarray  # (G_max, C) bool
     q: np.ndarray  # (G_max, C, 6) float32
     grasp_cost: np.ndarray  # (G_max,)
     place_cost: np.ndarray  # (C,)
     goal_cost: np.ndarray  # (K,) weighted task cost
+    step_cost: float
     n_temporary: int  # T_max
     rows_used: int = 0
     temporary_used: int = 0
@@ -357,14 +381,16 @@ class _ObjectGraph:
     done: bool = False
 
     def graph(self) -> search.RegraspGraph:
-        """The graph of the rows sampled so far (a prefix of the padded rows: row indices are unchanged)."""
+        """The optimistic graph of the rows sampled so far (a prefix of the padded rows, indices unchanged):
+        known entries as checked, unchecked candidates feasible."""
         rows = slice(0, self.rows_used)
+        feasible = np.where(self.known[rows], self.feasible[rows], self.candidate[rows])
         return search.RegraspGraph(
-            feasible=self.feasible[rows],
+            feasible=feasible,
             grasp_cost=self.grasp_cost[rows],
             place_cost=self.place_cost,
             goal_cost=self.goal_cost,
-            step_cost=0.0,  # replaced by the caller
+            step_cost=self.step_cost,
             n_temporary=self.n_temporary,
         )
 
@@ -374,18 +400,34 @@ class _ObjectGraph:
         return "temporary" if column <= self.n_temporary else "goal"
 
 
-class _Timer:
+class _Stats:
+    """Times [s] and counters of one plan_regrasp call."""
+
     def __init__(self) -> None:
         self.accelerator = 0.0
+        self.parts = dict(sampling=0.0, scoring=0.0, feasibility=0.0)
         self.host = 0.0
         self.motion = 0.0
+        self.counts = dict(
+            grasps_sampled=0,
+            grasps_valid=0,
+            places_sampled=0,
+            places_valid=0,
+            expanded=0,
+            searches=0,
+            entries_checked=0,
+            feasibility_calls=0,
+            motion_queries=0,
+            forbidden_segments=0,
+        )
 
 
-def _timed(timer: _Timer, field: str, fn: Callable, *args: Any) -> Any:
+def _timed(stats: _Stats, part: str, fn: Callable, *args: Any) -> Any:
     start = time.perf_counter()
-    out = fn(*args)
-    out = jax.block_until_ready(out)
-    setattr(timer, field, getattr(timer, field) + time.perf_counter() - start)
+    out = jax.block_until_ready(fn(*args))
+    elapsed = time.perf_counter() - start
+    stats.accelerator += elapsed
+    stats.parts[part] += elapsed
     return out
 
 
@@ -433,19 +475,19 @@ def plan_regrasp(
     Returns the cheapest plan whose every motion segment has a motion plan, or found=False with the reason.
     """
     wall = time.perf_counter()
-    timer = _Timer()
+    stats = _Stats()
     weights = components.weights
     goal_list = _as_goals(goals)
     if isinstance(key, int):
         key = jax.random.key(key)
     if not objects:
-        return _no_plan("no objects to plan for", PlanDiagnostics(total_time_s=time.perf_counter() - wall))
+        return _no_plan("no objects to plan for", _diagnostics([], stats, wall))
     bad = sorted({g.object_index for g in goal_list if not 0 <= g.object_index < len(objects)})
     if bad:
         raise GppError(f"goal object indices {bad} out of range for {len(objects)} objects")
     planned = sorted({g.object_index for g in goal_list})
     if not planned:
-        return _no_plan("no goals", PlanDiagnostics(total_time_s=time.perf_counter() - wall))
+        return _no_plan("no goals", _diagnostics([], stats, wall))
 
     n_iter = config.iterations
     n_g, n_t = config.grasps_per_iteration, config.temporary_places_per_iteration
@@ -471,86 +513,57 @@ def plan_regrasp(
                 grasp_valid=np.zeros(g_max, dtype=bool),
                 column_poses=column_poses,
                 column_valid=column_valid,
+                candidate=np.zeros((g_max, n_columns), dtype=bool),
+                known=np.zeros((g_max, n_columns), dtype=bool),
                 feasible=np.zeros((g_max, n_columns), dtype=bool),
                 q=np.zeros((g_max, n_columns, 6), dtype=np.float32),
                 grasp_cost=np.zeros(g_max),
                 place_cost=np.zeros(n_columns),
                 goal_cost=weights.task * np.array([goal_list[j].cost for j in goal_indices]),
+                step_cost=weights.step,
                 n_temporary=t_max,
             )
         )
 
-    counts = dict(grasps_sampled=0, grasps_valid=0, places_sampled=0, places_valid=0, expanded=0, searches=0)
     for iteration in range(n_iter):
         key, iteration_key = jax.random.split(key)
-        active = [og for og in graphs if not og.done]
-        if not active:
+        if all(og.done for og in graphs):
             break
         object_keys = jax.random.split(iteration_key, len(graphs))
         for og, object_key in zip(graphs, object_keys, strict=True):
             if og.done:
                 continue
-            _grow(og, object_key, components, n_g, n_t, timer, counts)
+            _grow(og, object_key, components, config, stats)
             og.iterations = iteration + 1
-            start = time.perf_counter()
-            graph = dataclasses.replace(og.graph(), step_cost=weights.step)
-            result = _search(graph, og.forbidden, weights, config)
-            counts["expanded"] += result.expanded
-            counts["searches"] += 1
+            result = _resolve(og, components, config, stats)
             og.result = result
-            if result.found and (
-                weights.first_plan
-                or (
-                    config.early_stop
-                    and result.cost <= graph.lower_bound(og.grasp_valid[: og.rows_used]) + 1e-9
-                )
-            ):
+            start = time.perf_counter()
+            bound = og.graph().lower_bound(og.grasp_valid[: og.rows_used])
+            if result.found and (weights.first_plan or (config.early_stop and result.cost <= bound + 1e-9)):
                 og.done = True
-            timer.host += time.perf_counter() - start
+            stats.host += time.perf_counter() - start
         if progress is not None:
             progress(iteration + 1, n_iter)
 
     # Best plan first; motion-plan it, forbidding failed segments and re-searching (Section IV-B).
-    motion_stats = dict(queries=0, forbidden=0)
     reason = "no regrasp plan within the iteration budget"
     order = sorted(
         (og for og in graphs if og.result is not None and og.result.found), key=lambda og: og.result.cost
     )
     chosen: tuple[_ObjectGraph, search.SearchResult, list[np.ndarray]] | None = None
     if not order:
-        if counts["grasps_valid"] == 0:
-            reason = "no regrasp plan: no valid grasp could be sampled"
-        elif not any(og.feasible[:, 0].any() for og in graphs):
-            reason = "no regrasp plan: no grasp is reachable and collision-free at the start placement"
-        elif not any(og.feasible[:, 1 + og.n_temporary :].any() for og in graphs):
-            reason = "no regrasp plan: no grasp is reachable and collision-free at any goal placement"
+        reason = _why_no_plan(graphs, stats) or reason
     for og in order:
-        outcome = _motion_plan(og, components, config, weights, timer, motion_stats, counts)
+        outcome = _motion_plan(og, components, config, stats)
         if outcome is not None:
             chosen = (og, *outcome)
             break
         reason = "no motion plan for any regrasp plan found"
 
-    diagnostics = PlanDiagnostics(
-        iterations=tuple(og.iterations for og in graphs),
-        grasps_sampled=counts["grasps_sampled"],
-        grasps_valid=counts["grasps_valid"],
-        places_sampled=counts["places_sampled"],
-        places_valid=counts["places_valid"],
-        feasible_entries=int(sum(og.feasible.sum() for og in graphs)),
-        expanded=counts["expanded"],
-        searches=counts["searches"],
-        motion_queries=motion_stats["queries"],
-        forbidden_segments=motion_stats["forbidden"],
-        accelerator_time_s=timer.accelerator,
-        host_time_s=timer.host,
-        motion_time_s=timer.motion,
-        total_time_s=time.perf_counter() - wall,
-    )
+    diagnostics = _diagnostics(graphs, stats, wall)
     if chosen is None:
         return _no_plan(reason, diagnostics)
     og, result, paths = chosen
-    graph = dataclasses.replace(og.graph(), step_cost=weights.step)
     steps = []
     for position, ((grasp, column), path) in enumerate(zip(result.cells, paths, strict=True)):
         world_from_obj = og.column_poses[column]
@@ -572,7 +585,7 @@ def plan_regrasp(
         reason=None,
         steps=tuple(steps),
         cost=float(result.cost),
-        cost_terms=cost_terms(graph, result.cells),
+        cost_terms=cost_terms(og.graph(), result.cells),
         object_index=og.object_index,
         goal_index=og.goal_indices[last_column - 1 - og.n_temporary],
         diagnostics=diagnostics,
@@ -593,26 +606,134 @@ def _no_plan(reason: str, diagnostics: PlanDiagnostics) -> RegraspPlan:
     return RegraspPlan(False, reason, (), float("inf"), {}, None, None, diagnostics)
 
 
-def _search(
-    graph: search.RegraspGraph, forbidden: set, weights: CostWeights, config: PlannerConfig
+def _diagnostics(graphs: list[_ObjectGraph], stats: _Stats, wall: float) -> PlanDiagnostics:
+    c = stats.counts
+    return PlanDiagnostics(
+        iterations=tuple(og.iterations for og in graphs),
+        grasps_sampled=c["grasps_sampled"],
+        grasps_valid=c["grasps_valid"],
+        places_sampled=c["places_sampled"],
+        places_valid=c["places_valid"],
+        feasible_entries=int(sum((og.feasible & og.known).sum() for og in graphs)),
+        entries_checked=c["entries_checked"],
+        feasibility_calls=c["feasibility_calls"],
+        expanded=c["expanded"],
+        searches=c["searches"],
+        motion_queries=c["motion_queries"],
+        forbidden_segments=c["forbidden_segments"],
+        accelerator_time_s=stats.accelerator,
+        sampling_time_s=stats.parts["sampling"],
+        scoring_time_s=stats.parts["scoring"],
+        feasibility_time_s=stats.parts["feasibility"],
+        host_time_s=stats.host,
+        motion_time_s=stats.motion,
+        total_time_s=time.perf_counter() - wall,
+    )
+
+
+def _why_no_plan(graphs: list[_ObjectGraph], stats: _Stats) -> str | None:
+    if stats.counts["grasps_valid"] == 0:
+        return "no regrasp plan: no valid grasp could be sampled"
+    optimistic = [og.graph().feasible for og in graphs]
+    if not any(f[:, 0].any() for f in optimistic):
+        return "no regrasp plan: no grasp is reachable and collision-free at the start placement"
+    if not any(f[:, 1 + og.n_temporary :].any() for f, og in zip(optimistic, graphs, strict=True)):
+        return "no regrasp plan: no grasp is reachable and collision-free at any goal placement"
+    return None
+
+
+def _search_once(og: _ObjectGraph, components: Components, config: PlannerConfig) -> search.SearchResult:
+    graph = og.graph()
+    if components.weights.first_plan:
+        return search.first_plan(graph, og.forbidden, config.max_depth)
+    return search.astar(graph, og.forbidden, config.heuristic, config.max_depth)  # type: ignore[arg-type]
+
+
+def _resolve(
+    og: _ObjectGraph, components: Components, config: PlannerConfig, stats: _Stats
 ) -> search.SearchResult:
-    if weights.first_plan:
-        return search.first_plan(graph, forbidden, config.max_depth)
-    return search.astar(graph, forbidden, config.heuristic, config.max_depth)  # type: ignore[arg-type]
+    """Search the optimistic graph; while the plan uses unchecked entries, check a batch of them and
+    search again. Ends with a plan whose every entry is checked feasible, which is then the plan the search
+    would return on the fully checked graph (optimal for A*, the first found for "none")."""
+    while True:
+        start = time.perf_counter()
+        result = _search_once(og, components, config)
+        stats.counts["expanded"] += result.expanded
+        stats.counts["searches"] += 1
+        unknown = [cell for cell in result.cells if not og.known[cell]]
+        stats.host += time.perf_counter() - start
+        if not result.found or not unknown:
+            return result
+        _check_entries(
+            og, _entry_batch(og, result.cells, unknown, config.feasibility_batch), components, stats
+        )
+
+
+def _entry_batch(
+    og: _ObjectGraph, plan: Sequence[search.Cell], unknown: list[search.Cell], size: int
+) -> np.ndarray:
+    """Up to `size` unchecked entries: the plan's, then its columns' cheapest grasps and its grasps' other
+    placements, interleaved (what the next candidate plans most likely use). (B, 2) int (grasp, column)."""
+    rows = og.rows_used
+    open_entries = og.candidate[:rows] & ~og.known[:rows]
+    queues: list[list[tuple[int, int]]] = [list(dict.fromkeys(unknown))]
+    for column in dict.fromkeys(c for _, c in plan):
+        grasps = np.flatnonzero(open_entries[:, column])
+        grasps = grasps[np.argsort(og.grasp_cost[grasps], kind="stable")]
+        queues.append([(int(g), column) for g in grasps[:size]])
+    for grasp in dict.fromkeys(g for g, _ in plan):
+        queues.append([(grasp, int(c)) for c in np.flatnonzero(open_entries[grasp])[:size]])
+    chosen: dict[tuple[int, int], None] = {}
+    depth = 0
+    while len(chosen) < size and any(depth < len(q) for q in queues):
+        for queue in queues:
+            if depth < len(queue) and len(chosen) < size:
+                chosen.setdefault(queue[depth])
+        depth += 1
+    return np.array(list(chosen), dtype=np.int64).reshape(-1, 2)
+
+
+def _check_entries(og: _ObjectGraph, entries: np.ndarray, components: Components, stats: _Stats) -> None:
+    """Run the feasibility test on (B, 2) entries as one static-shape call of `feasibility_batch` hands."""
+    start = time.perf_counter()
+    grasps, columns = entries[:, 0], entries[:, 1]
+    world_from_hand = og.column_poses[columns] @ og.obj_from_hand[grasps]
+    stats.host += time.perf_counter() - start
+    _check_hands(og, grasps, columns, world_from_hand, components, stats, len(entries))
+
+
+def _check_hands(
+    og: _ObjectGraph,
+    grasps: np.ndarray,
+    columns: np.ndarray,
+    world_from_hand: np.ndarray,
+    components: Components,
+    stats: _Stats,
+    size: int,
+) -> None:
+    batch = max(size, 1)
+    padded = np.tile(np.eye(4), (batch, 1, 1))
+    padded[: len(world_from_hand)] = world_from_hand
+    if len(world_from_hand):
+        padded[len(world_from_hand) :] = world_from_hand[0]
+    feasible, q = _timed(stats, "feasibility", components.feasibility, padded, np.eye(4)[None], og.obstacles)
+    feasible = np.asarray(feasible, dtype=bool).reshape(batch)[: len(grasps)]
+    q = np.asarray(q, dtype=np.float32).reshape(batch, 6)[: len(grasps)]
+    og.feasible[grasps, columns] = feasible
+    og.q[grasps, columns] = q
+    og.known[grasps, columns] = True
+    stats.counts["entries_checked"] += len(grasps)
+    stats.counts["feasibility_calls"] += 1
 
 
 def _grow(
-    og: _ObjectGraph,
-    key: jax.Array,
-    components: Components,
-    n_g: int,
-    n_t: int,
-    timer: _Timer,
-    counts: dict[str, int],
+    og: _ObjectGraph, key: jax.Array, components: Components, config: PlannerConfig, stats: _Stats
 ) -> None:
-    """UpdateRegraspGraph: sample, score and check feasibility of one iteration's new rows and columns."""
+    """UpdateRegraspGraph: sample and score one iteration's new rows and columns (one batched call each);
+    eager mode also checks every new entry, lazy mode leaves them to `_resolve`."""
+    n_g, n_t = config.grasps_per_iteration, config.temporary_places_per_iteration
     grasp_key, place_key, score_key = jax.random.split(key, 3)
-    obj_from_hand, grasp_ok = _timed(timer, "accelerator", components.sample_grasps, grasp_key, og.cloud, n_g)
+    obj_from_hand, grasp_ok = _timed(stats, "sampling", components.sample_grasps, grasp_key, og.cloud, n_g)
     start = time.perf_counter()
     obj_from_hand = np.asarray(obj_from_hand, dtype=np.float64).reshape(n_g, 4, 4)
     grasp_ok = np.asarray(grasp_ok, dtype=bool).reshape(n_g)
@@ -620,58 +741,56 @@ def _grow(
     c0, c1 = 1 + og.temporary_used, 1 + og.temporary_used + n_t
     og.obj_from_hand[r0:r1] = np.where(grasp_ok[:, None, None], obj_from_hand, np.eye(4))
     og.grasp_valid[r0:r1] = grasp_ok
-    counts["grasps_sampled"] += n_g
-    counts["grasps_valid"] += int(grasp_ok.sum())
-    timer.host += time.perf_counter() - start
+    stats.counts["grasps_sampled"] += n_g
+    stats.counts["grasps_valid"] += int(grasp_ok.sum())
+    stats.host += time.perf_counter() - start
     if n_t:
-        places, place_ok = _timed(timer, "accelerator", components.sample_places, place_key, og.cloud, n_t)
+        places, place_ok = _timed(stats, "sampling", components.sample_places, place_key, og.cloud, n_t)
         places = np.asarray(places, dtype=np.float64).reshape(n_t, 4, 4)
         place_ok = np.asarray(place_ok, dtype=bool).reshape(n_t)
         og.column_poses[c0:c1] = np.where(place_ok[:, None, None], places, og.column_poses[0])
         og.column_valid[c0:c1] = place_ok
-        counts["places_sampled"] += n_t
-        counts["places_valid"] += int(place_ok.sum())
+        stats.counts["places_sampled"] += n_t
+        stats.counts["places_valid"] += int(place_ok.sum())
+    new_grasps, new_places = og.obj_from_hand[r0:r1], og.column_poses[c0:c1]
     grasp_cost, place_cost = _timed(
-        timer,
-        "accelerator",
-        components.score,
-        score_key,
-        og.cloud,
-        og.obj_from_hand[r0:r1],
-        og.column_poses[c0:c1],
+        stats, "scoring", components.score, score_key, og.cloud, new_grasps, new_places
     )
     start = time.perf_counter()
     og.grasp_cost[r0:r1] = np.where(grasp_ok, _check_costs(grasp_cost, n_g, "grasp"), 0.0)
     if n_t:
         og.place_cost[c0:c1] = np.where(og.column_valid[c0:c1], _check_costs(place_cost, n_t, "place"), 0.0)
-    timer.host += time.perf_counter() - start
-    # (a) the new rows against every column (unsampled columns hold the start pose and are masked), and
-    # (b) every row against the new columns (rows not yet sampled are masked): two static-shape calls.
-    feasible_rows, q_rows = _timed(
-        timer, "accelerator", components.feasibility, og.obj_from_hand[r0:r1], og.column_poses, og.obstacles
-    )
-    start = time.perf_counter()
-    feasible_rows = np.asarray(feasible_rows, dtype=bool) & grasp_ok[:, None] & og.column_valid[None, :]
-    og.feasible[r0:r1] = feasible_rows
-    og.q[r0:r1] = np.asarray(q_rows, dtype=np.float32)
-    timer.host += time.perf_counter() - start
-    if n_t and r0 > 0:
-        feasible_cols, q_cols = _timed(
-            timer,
-            "accelerator",
-            components.feasibility,
-            og.obj_from_hand,
-            og.column_poses[c0:c1],
-            og.obstacles,
-        )
-        start = time.perf_counter()
-        older = np.zeros(len(og.grasp_valid), dtype=bool)
-        older[:r0] = og.grasp_valid[:r0]
-        mask = np.asarray(feasible_cols, dtype=bool) & older[:, None] & og.column_valid[None, c0:c1]
-        og.feasible[:r0, c0:c1] = mask[:r0]
-        og.q[:r0, c0:c1] = np.asarray(q_cols, dtype=np.float32)[:r0]
-        timer.host += time.perf_counter() - start
     og.rows_used, og.temporary_used = r1, og.temporary_used + n_t
+    sampled_columns = og.column_valid.copy()
+    sampled_columns[1 + og.temporary_used : 1 + og.n_temporary] = False
+    og.candidate[: og.rows_used] = og.grasp_valid[: og.rows_used, None] & sampled_columns[None, :]
+    stats.host += time.perf_counter() - start
+    if config.feasibility == "eager":
+        _check_new_entries(og, r0, r1, c0, c1, components, stats)
+
+
+def _check_new_entries(
+    og: _ObjectGraph, r0: int, r1: int, c0: int, c1: int, components: Components, stats: _Stats
+) -> None:
+    """Eager mode: (a) the new rows against every column (unsampled columns hold the start pose and are
+    masked), (b) the older rows against the new columns: two static-shape product calls."""
+    feasible, q = _timed(
+        stats, components.feasibility, og.obj_from_hand[r0:r1], og.column_poses, og.obstacles
+    )
+    og.feasible[r0:r1] = np.asarray(feasible, dtype=bool) & og.candidate[r0:r1]
+    og.q[r0:r1] = np.asarray(q, dtype=np.float32)
+    og.known[r0:r1] = True
+    stats.counts["entries_checked"] += int(og.candidate[r0:r1].sum())
+    stats.counts["feasibility_calls"] += 1
+    if c1 > c0 and r0 > 0:
+        feasible, q = _timed(
+            stats, components.feasibility, og.obj_from_hand, og.column_poses[c0:c1], og.obstacles
+        )
+        og.feasible[:r0, c0:c1] = np.asarray(feasible, dtype=bool)[:r0] & og.candidate[:r0, c0:c1]
+        og.q[:r0, c0:c1] = np.asarray(q, dtype=np.float32)[:r0]
+        og.known[:r0, c0:c1] = True
+        stats.counts["entries_checked"] += int(og.candidate[:r0, c0:c1].sum())
+        stats.counts["feasibility_calls"] += 1
 
 
 def _check_costs(values: Any, n: int, what: str) -> np.ndarray:
@@ -682,13 +801,7 @@ def _check_costs(values: Any, n: int, what: str) -> np.ndarray:
 
 
 def _motion_plan(
-    og: _ObjectGraph,
-    components: Components,
-    config: PlannerConfig,
-    weights: CostWeights,
-    timer: _Timer,
-    stats: dict[str, int],
-    counts: dict[str, int],
+    og: _ObjectGraph, components: Components, config: PlannerConfig, stats: _Stats
 ) -> tuple[search.SearchResult, list[np.ndarray]] | None:
     """Motion-plan every segment of the object's plan in order; forbid failures and re-search.
 
@@ -698,8 +811,6 @@ def _motion_plan(
     assert result is not None
     if not config.motion_planning or components.plan_motion is None:
         return result, [np.zeros((0, 6)) for _ in result.cells]
-    graph = dataclasses.replace(og.graph(), step_cost=weights.step)
-    table = None if weights.first_plan else search.heuristic_table(graph, config.heuristic, config.max_depth)
     solved: dict[search.Segment, np.ndarray] = {}
     failures = 0
     while result.found:
@@ -709,7 +820,6 @@ def _motion_plan(
             if segment not in solved:
                 (ga, ca), (gb, cb) = segment
                 q_from = components.q_start if segment[0] == search.START_CELL else og.q[ga, ca]
-                q_to = og.q[gb, cb]
                 carrying = segment[0] != search.START_CELL and ga == gb  # pick -> place with the same grasp
                 held = None
                 if carrying:
@@ -717,10 +827,10 @@ def _motion_plan(
                     held = np_apply(hand_from_obj, og.cloud.points.astype(np.float64)).astype(np.float32)
                 start = time.perf_counter()
                 motion = components.plan_motion(
-                    np.asarray(q_from, np.float64), np.asarray(q_to, np.float64), og.obstacles, held
+                    np.asarray(q_from, np.float64), np.asarray(og.q[gb, cb], np.float64), og.obstacles, held
                 )
-                timer.motion += time.perf_counter() - start
-                stats["queries"] += 1
+                stats.motion += time.perf_counter() - start
+                stats.counts["motion_queries"] += 1
                 if not motion.found:
                     failed = segment
                     break
@@ -729,16 +839,9 @@ def _motion_plan(
         if failed is None:
             return result, paths
         og.forbidden.add(failed)
-        stats["forbidden"] += 1
+        stats.counts["forbidden_segments"] += 1
         failures += 1
         if failures > config.max_motion_failures:
             return None
-        start = time.perf_counter()
-        if weights.first_plan:
-            result = search.first_plan(graph, og.forbidden, config.max_depth)
-        else:
-            result = search.astar(graph, og.forbidden, table, config.max_depth)
-        counts["expanded"] += result.expanded
-        counts["searches"] += 1
-        timer.host += time.perf_counter() - start
+        result = _resolve(og, components, config, stats)
     return None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from _planning_fakes import (
@@ -148,3 +150,36 @@ def test_bad_inputs_are_rejected():
     with pytest.raises(GppError, match="unknown task"):
         PlannerConfig.for_task("juggling")
     assert PlannerConfig.for_task("bottles").grasps_per_iteration == 100
+
+
+@pytest.mark.parametrize("cost", ["step", "mc", "none"])
+def test_lazy_feasibility_gives_the_plans_of_the_eager_graph(cost):
+    def prob(theta):
+        return np.where(
+            (np.cos(theta) > 0.4) & (np.sin(theta) > 0.4), 0.05, 0.2 + 0.79 * np.abs(np.sin(theta))
+        )
+
+    goals = [
+        upside_down_at(*CANONICAL_GOAL_XY),
+        on_side_at(*CANONICAL_GOAL_XY),
+        upright_at(-0.3, 0.2),
+        upright_at(3.0, 0.0),
+    ]
+    step = {"step": 1.0, "mc": 1e-3, "none": 0.0}[cost]
+    components = make_components(cost, grasp_prob=prob if cost == "mc" else None, step=step)
+    for seed, goal in enumerate(goals):
+        plans = {}
+        for mode in ("lazy", "eager"):
+            config = dataclasses.replace(SMALL, feasibility=mode, feasibility_batch=16)
+            plans[mode] = plan_regrasp(
+                [box_object()], [(goal, 0.0, 0)], np.zeros((0, 3)), components, config, key=seed
+            )
+        lazy, eager = plans["lazy"], plans["eager"]
+        assert lazy.found == eager.found
+        assert lazy.diagnostics.iterations == eager.diagnostics.iterations
+        assert lazy.diagnostics.entries_checked <= eager.diagnostics.entries_checked
+        if eager.found:
+            assert lazy.cost == pytest.approx(eager.cost, abs=1e-9)
+            if cost == "none":  # the first plan in search order is the same plan
+                assert [s.grasp_index for s in lazy.steps] == [s.grasp_index for s in eager.steps]
+                assert [s.column_index for s in lazy.steps] == [s.column_index for s in eager.steps]

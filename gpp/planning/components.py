@@ -1,0 +1,302 @@
+"""The real collaborators of Algorithm 1: the geometry samplers, the batched cost scorer, the UR5's
+feasibility matrix and motion planner, adapted to the Protocols of `gpp.planning.regrasp`.
+
+Per-object work that does not change across iterations (antipodal point pairs, support facets, the padded
+cloud, MC shape samples, voxelised obstacles, collision checkers) is computed once and cached on the
+adapter, keyed by the identity of the object's arrays.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import numpy as np
+
+from gpp.costs.inputs import make_object_cloud
+from gpp.costs.mc import sample_shapes
+from gpp.costs.presets import CostPreset, get_preset
+from gpp.costs.scoring import DEFAULT_COSTS, CostConfig, score_grasps_and_places
+from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, GraspSamplerConfig, antipodal_pairs
+from gpp.geometry.grasps import sample_grasps as geometry_sample_grasps
+from gpp.geometry.placements import placements_from_poses, sample_temporary_places, support_facets
+from gpp.planning.regrasp import Components, CostWeights, MotionResult, ObjectFrameCloud
+from gpp.robot.collision import CollisionConfig, make_obstacles
+from gpp.robot.feasibility import feasibility_matrix
+from gpp.robot.kinematics import HOME_Q
+
+
+def _seed(key: jax.Array) -> np.ndarray:
+    """A numpy seed from a jax key (the host samplers take np Generators)."""
+    return np.asarray(jax.random.key_data(key)).astype(np.uint64).reshape(-1)
+
+
+class _IdentityCache:
+    """A cache keyed by the identity of an array; holds the array so that its id cannot be reused."""
+
+    def __init__(self) -> None:
+        self._items: dict[int, tuple[Any, Any]] = {}
+
+    def get(self, array: Any, make: Any) -> Any:
+        hit = self._items.get(id(array))
+        if hit is None or hit[0] is not array:
+            hit = (array, make())
+            self._items[id(array)] = hit
+        return hit[1]
+
+
+NO_PACKING_BOX = CollisionConfig(packing_box=False)  # canonical, bottles, blocks scenes
+_SAMPLE_SHAPES = jax.jit(sample_shapes, static_argnames=("config",))
+
+
+class GeometrySampler:
+    """Grasp and temporary-place samplers of `gpp.geometry` with per-object caches.
+
+    Grasps: `gpp.geometry.grasps.sample_grasps` (antipodal pairs pre-filtered once per object); fewer than n
+    found are padded with invalid rows so shapes stay static. Places: `sample_temporary_places` with the
+    support facets computed once per object.
+    """
+
+    def __init__(self, config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER) -> None:
+        self.config = config
+        self._pairs = _IdentityCache()
+        self._facets = _IdentityCache()
+
+    def _antipodal_pairs(self, cloud: ObjectFrameCloud, rng: np.random.Generator) -> np.ndarray:
+        points, normals = cloud.points, cloud.normals
+        subset = np.arange(len(points))
+        if len(points) > self.config.max_pair_points:
+            subset = np.sort(rng.choice(len(points), self.config.max_pair_points, replace=False))
+        pairs = antipodal_pairs(
+            points[subset],
+            normals[subset],
+            self.config.antipodal.cos_theta,
+            self.config.antipodal.gripper.max_width,
+        )
+        return subset[pairs]
+
+    def grasps(self, key: jax.Array, cloud: ObjectFrameCloud, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(key, cloud, n) -> obj_from_hand (n, 4, 4), valid (n,)."""
+        rng = np.random.default_rng(_seed(key))
+        pairs = self._pairs.get(cloud.points, lambda: self._antipodal_pairs(cloud, rng))
+        samples = geometry_sample_grasps(cloud.points, cloud.normals, n, rng, self.config, pairs=pairs)
+        poses = np.tile(np.eye(4), (n, 1, 1))
+        valid = np.zeros(n, dtype=bool)
+        k = min(n, len(samples.world_from_hand))
+        poses[:k] = samples.world_from_hand[:k]
+        valid[:k] = True
+        return poses, valid
+
+    def places(self, key: jax.Array, cloud: ObjectFrameCloud, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(key, cloud, n) -> world_from_obj (n, 4, 4) temporary placements, valid (n,)."""
+        facets = self._facets.get(cloud.points, lambda: support_facets(cloud.points))
+        rng = np.random.default_rng(_seed(key))
+        placements = sample_temporary_places(cloud.points, n, rng, facets=facets)
+        poses = np.tile(np.eye(4), (n, 1, 1))
+        valid = np.zeros(n, dtype=bool)
+        k = min(n, len(placements))
+        poses[:k] = placements.placed_from_cloud[:k]
+        valid[:k] = True
+        return poses, valid
+
+
+class BatchedScorer:
+    """`gpp.costs.scoring.score_grasps_and_places` for one preset: one jitted call per iteration.
+
+    MC shape samples are drawn once per object (from the first key it sees) and reused by every
+    iteration, so costs of different iterations compare the same shape samples. `reference=True` evaluates
+    the costs with the costs helper's NumPy reference loops instead (for benchmarks).
+    """
+
+    def __init__(
+        self,
+        preset: str | CostPreset,
+        config: CostConfig = DEFAULT_COSTS,
+        sp: Any = None,
+        reference: bool = False,
+    ) -> None:
+        self.preset = get_preset(preset)
+        self.config = config
+        self.sp = sp
+        self.reference = reference
+        self._inputs_cache = _IdentityCache()
+
+    def _make_inputs(self, key: jax.Array, cloud: ObjectFrameCloud):
+        padded, uncertainties = make_object_cloud(
+            cloud.points, cloud.normals, cloud.uncertainty, cloud.segmentation
+        )
+        samples = None
+        if self.preset.needs_samples:
+            samples = _SAMPLE_SHAPES(key, padded, uncertainties, config=self.config.mc)
+        return (padded, uncertainties), samples
+
+    def _inputs(self, key: jax.Array, cloud: ObjectFrameCloud):
+        return self._inputs_cache.get(cloud.points, lambda: self._make_inputs(key, cloud))
+
+    def __call__(
+        self, key: jax.Array, cloud: ObjectFrameCloud, obj_from_hand: np.ndarray, world_from_obj: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self.preset.name == "none" or (not self.preset.grasp and not self.preset.place):
+            return np.zeros(len(obj_from_hand)), np.zeros(len(world_from_obj))
+        (padded, uncertainties), samples = self._inputs(key, cloud)
+        triangles = None
+        if "cu" in self.preset.place and len(world_from_obj):
+            triangles = placements_from_poses(cloud.points, world_from_obj).support_triangles
+            triangles = np.where(
+                triangles < 0, 0, triangles
+            )  # padding placements: any triangle, masked later
+        if self.reference:
+            from gpp.costs.reference import np_score
+
+            sample_arrays = None
+            if samples is not None:
+                sample_arrays = tuple(np.asarray(a) for a in samples)
+            grasp_costs, place_costs, _, _ = np_score(
+                self.preset,
+                cloud.points,
+                cloud.normals,
+                cloud.uncertainty,
+                cloud.segmentation,
+                obj_from_hand,
+                world_from_obj,
+                triangles,
+                sample_arrays,
+                self.config,
+            )
+            return np.asarray(grasp_costs), np.asarray(place_costs)
+        scores = score_grasps_and_places(
+            self.preset,
+            padded,
+            uncertainties,
+            obj_from_hand,
+            world_from_obj,
+            triangles,
+            key=key,
+            config=self.config,
+            samples=samples,
+            sp=self.sp,
+        )
+        return np.asarray(scores.grasp_costs), np.asarray(scores.place_costs)
+
+
+class RobotFeasibility:
+    """`gpp.robot.feasibility_matrix` with obstacle clouds voxelised once (`make_obstacles`)."""
+
+    def __init__(
+        self,
+        q_reference: np.ndarray | tuple[float, ...] = HOME_Q,
+        collision: CollisionConfig = NO_PACKING_BOX,
+    ) -> None:
+        self.q_reference = np.asarray(q_reference, np.float32)
+        self.collision = collision
+        self._obstacles = _IdentityCache()
+
+    def obstacles(self, points: np.ndarray) -> np.ndarray:
+        """(M, 3) world points -> the voxelised, padded obstacle array of `make_obstacles` (cached)."""
+        return self._obstacles.get(
+            points, lambda: make_obstacles([np.asarray(points, np.float64).reshape(-1, 3)])
+        )
+
+    def __call__(
+        self, obj_from_hand: np.ndarray, world_from_obj: np.ndarray, obstacles: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        feasible, q = feasibility_matrix(
+            np.asarray(obj_from_hand, np.float32),
+            np.asarray(world_from_obj, np.float32),
+            self.obstacles(obstacles),
+            self.q_reference,
+            config=self.collision,
+        )
+        return np.asarray(feasible), np.asarray(q)
+
+
+class RobotMotion:
+    """`gpp.robot.motion.plan_motion`, reusing one collision checker per scene and per held-object size."""
+
+    def __init__(self, feasibility: RobotFeasibility, config: Any = None) -> None:
+        from gpp.robot.motion import MotionConfig
+
+        self.feasibility = feasibility
+        self.config = MotionConfig() if config is None else config
+        self._checkers = _IdentityCache()
+
+    def __call__(
+        self, q_from: np.ndarray, q_to: np.ndarray, obstacles: np.ndarray, held: np.ndarray | None
+    ) -> MotionResult:
+        import jax.numpy as jnp
+
+        from gpp.robot.motion import StateChecker, plan_motion
+
+        voxelised = self.feasibility.obstacles(obstacles)
+        per_scene = self._checkers.get(obstacles, dict)
+        slot = -1 if held is None else len(held)
+        checker = per_scene.get(slot)
+        if checker is None:
+            checker = StateChecker(
+                voxelised, self.feasibility.collision, attached_hand=held, batch=self.config.segment_batch
+            )
+            per_scene[slot] = checker
+        elif held is not None:
+            checker.attached = jnp.asarray(held, jnp.float32)  # same shape: the compiled kernel is reused
+        plan = plan_motion(
+            q_from,
+            q_to,
+            voxelised,
+            self.config,
+            self.feasibility.collision,
+            attached_hand=held,
+            checker=checker,
+        )
+        return MotionResult(bool(plan.found), np.asarray(plan.waypoints))
+
+
+@dataclasses.dataclass(frozen=True)
+class ComponentOptions:
+    """Options of `default_components`.
+
+    task_weight: w4 of Eq. 6 (None: the preset's, 0 in the reference code's cost comparisons).
+    reference_costs: score with the NumPy reference loops (benchmarks).
+    motion_planning: include the OMPL motion planner (the planner config can still switch it off).
+    packing_box: the packing task's box is in the scene (arm, hand and closing region are checked against it).
+    """
+
+    cost_config: CostConfig = DEFAULT_COSTS
+    grasp_sampler: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER
+    task_weight: float | None = None
+    reference_costs: bool = False
+    motion_planning: bool = True
+    q_start: tuple[float, ...] = HOME_Q  # the arm's configuration when planning starts [rad]
+    packing_box: bool = False  # True for the packing task only (gpp.sim.world layouts)
+
+    @classmethod
+    def for_task(cls, task: str, **overrides: Any) -> ComponentOptions:
+        """Options of a task's scene: the packing box is present in "packing" only."""
+        return cls(packing_box=task == "packing", **overrides)
+
+
+def default_components(
+    cost: str | CostPreset, options: ComponentOptions = ComponentOptions(), sp: Any = None
+) -> Components:
+    """The real components for a cost preset (name in `gpp.costs.presets.PRESETS`; unknown -> GppError).
+
+    sp: `gpp.costs.sp.SPModels` for the "sp" cost.
+    """
+    preset = get_preset(cost)
+    sampler = GeometrySampler(options.grasp_sampler)
+    collision = dataclasses.replace(NO_PACKING_BOX, packing_box=options.packing_box)
+    feasibility = RobotFeasibility(np.asarray(options.q_start), collision)
+    return Components(
+        sample_grasps=sampler.grasps,
+        sample_places=sampler.places,
+        score=BatchedScorer(preset, options.cost_config, sp, options.reference_costs),
+        feasibility=feasibility,
+        plan_motion=RobotMotion(feasibility) if options.motion_planning else None,
+        weights=CostWeights(
+            preset.name,
+            step=preset.step,
+            task=preset.task if options.task_weight is None else options.task_weight,
+            first_plan=preset.name == "none",
+        ),
+        q_start=np.asarray(options.q_start, np.float64),
+    )
