@@ -95,7 +95,7 @@ def load_object_set(
 
 
 def sample_objects(
-    source: str | Sequence[ObjectModel],
+    source: str | Path | Sequence[ObjectModel],
     n: int,
     rng: np.random.Generator,
     seed: int = 0,
@@ -103,9 +103,14 @@ def sample_objects(
 ) -> list[ObjectModel]:
     """n distinct objects drawn uniformly without replacement, generating only those drawn.
 
-    source: a split / task set name, or an already loaded list of objects (e.g. from a folder).
-    rng: drives which members are drawn; seed: the generator seed of the set (as in load_object_set).
+    source: a split / task set name, a folder of meshes (a Path, or a string that is not a set name), or an
+    already loaded list of objects. rng: drives which members are drawn; seed: the generator seed of the
+    set (as in load_object_set).
     """
+    if isinstance(source, Path) or (
+        isinstance(source, str) and source not in set_names() and Path(source).is_dir()
+    ):
+        source = load_mesh_folder(source)
     if isinstance(source, str):
         pool = members(source, categories)
         if n > len(pool):

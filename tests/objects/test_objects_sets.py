@@ -156,6 +156,18 @@ def test_folder_errors(tmp_path):
         load_mesh_folder(tmp_path / "file.stl")
 
 
+def test_sample_objects_from_a_folder(tmp_path):
+    for k in range(3):
+        _box((0.0, 0.0, 0.01 * k)).export(tmp_path / f"box{k}.stl")
+    drawn = sample_objects(tmp_path, 2, np.random.default_rng(0))
+    assert len({o.name for o in drawn}) == 2 and all(o.category == "custom" for o in drawn)
+    assert [o.name for o in sample_objects(str(tmp_path), 2, np.random.default_rng(0))] == [
+        o.name for o in drawn
+    ]
+    with pytest.raises(GppError, match="unknown object set"):
+        sample_objects(str(tmp_path / "no_such_dir"), 1, np.random.default_rng(0))
+
+
 def test_repeated_stems_get_unique_names(tmp_path):
     _box().export(tmp_path / "part.obj")
     _box().export(tmp_path / "part.stl")
