@@ -775,7 +775,7 @@ def _check_new_entries(
     """Eager mode: (a) the new rows against every column (unsampled columns hold the start pose and are
     masked), (b) the older rows against the new columns: two static-shape product calls."""
     feasible, q = _timed(
-        stats, components.feasibility, og.obj_from_hand[r0:r1], og.column_poses, og.obstacles
+        stats, "feasibility", components.feasibility, og.obj_from_hand[r0:r1], og.column_poses, og.obstacles
     )
     og.feasible[r0:r1] = np.asarray(feasible, dtype=bool) & og.candidate[r0:r1]
     og.q[r0:r1] = np.asarray(q, dtype=np.float32)
@@ -784,7 +784,12 @@ def _check_new_entries(
     stats.counts["feasibility_calls"] += 1
     if c1 > c0 and r0 > 0:
         feasible, q = _timed(
-            stats, components.feasibility, og.obj_from_hand, og.column_poses[c0:c1], og.obstacles
+            stats,
+            "feasibility",
+            components.feasibility,
+            og.obj_from_hand,
+            og.column_poses[c0:c1],
+            og.obstacles,
         )
         og.feasible[:r0, c0:c1] = np.asarray(feasible, dtype=bool)[:r0] & og.candidate[:r0, c0:c1]
         og.q[:r0, c0:c1] = np.asarray(q, dtype=np.float32)[:r0]
