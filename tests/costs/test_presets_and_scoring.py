@@ -1,0 +1,104 @@
+"""Eq. 6 presets, the scorer's contract (finite costs, errors) and the SP slot."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gpp.costs.presets import PRESETS, get_preset, preset_names
+from gpp.costs.scoring import score_grasps_and_places
+from gpp.costs.sp import GRASP_INPUT_POINTS, SPModels, grasp_input, place_input
+from gpp.errors import GppError
+
+
+def test_preset_registry_and_weights():
+    assert preset_names() == ["none", "step", "gq", "mc", "mc+gq", "cu", "sp"]
+    assert get_preset("MC").step == 1e-3 and get_preset("mc").grasp == ("mc",)
+    assert get_preset("step").step == 1.0 and get_preset("gq").grasp == ("gq",)
+    assert get_preset("mc+gq").grasp == ("mc", "gq")
+    assert all(p.task == 0.0 for p in PRESETS.values())
+    with pytest.raises(GppError) as error:
+        get_preset("bogus")
+    assert "bogus" in str(error.value) and "mc+gq" in str(error.value) and "none" in str(error.value)
+
+
+def test_every_preset_gives_finite_costs(scene):
+    sp = SPModels(
+        lambda p, x: jax.nn.sigmoid(p * jnp.mean(x[..., 1], axis=-1)),
+        3.0,
+        lambda p, x: jnp.zeros(x.shape[0]),
+        None,
+    )
+    args = (
+        scene["cloud"],
+        scene["unc"],
+        scene["grasps"],
+        scene["places"].placed_from_cloud,
+        scene["places"].support_triangles,
+    )
+    for name in preset_names():
+        scores = score_grasps_and_places(name, *args, key=0, sp=sp)
+        for array, size in zip(scores, (24, 6, 24, 6), strict=True):
+            assert array.shape == (size,)
+            assert np.all(np.isfinite(np.asarray(array))), name
+        if name in ("none", "step"):
+            assert np.all(np.asarray(scores.grasp_costs) == 0.0)
+    sp_scores = score_grasps_and_places("sp", *args, sp=sp)
+    # place predictor returns probability 0: clipped to the floor, cost 0.5 * -log(1e-6)
+    assert np.allclose(np.asarray(sp_scores.place_costs), -0.5 * np.log(1e-6), rtol=1e-5)
+
+
+def test_mc_cost_is_half_log_of_laplace_counts(scene):
+    scores = score_grasps_and_places(
+        "mc", scene["cloud"], scene["unc"], scene["grasps"], scene["places"].placed_from_cloud, key=1
+    )
+    counts = np.asarray(scores.grasp_probs) * 51 - 1
+    assert np.allclose(np.asarray(scores.grasp_costs), 0.5 * np.log(51 / (1 + counts)), atol=1e-5)
+    both = score_grasps_and_places(
+        "mc+gq", scene["cloud"], scene["unc"], scene["grasps"], scene["places"].placed_from_cloud, key=1
+    )
+    gq = score_grasps_and_places(
+        "gq", scene["cloud"], scene["unc"], scene["grasps"], scene["places"].placed_from_cloud
+    )
+    assert np.allclose(
+        np.asarray(both.grasp_costs), np.asarray(scores.grasp_costs) + np.asarray(gq.grasp_costs), atol=1e-4
+    )
+
+
+def test_scorer_input_errors(scene):
+    args = (scene["cloud"], scene["unc"], scene["grasps"], scene["places"].placed_from_cloud)
+    with pytest.raises(GppError, match="support_triangles"):
+        score_grasps_and_places("cu", *args)
+    with pytest.raises(GppError, match="key"):
+        score_grasps_and_places("mc", *args)
+    with pytest.raises(GppError, match="sp"):
+        score_grasps_and_places("sp", *args)
+    with pytest.raises(GppError, match="valid costs"):
+        score_grasps_and_places("nope", *args)
+
+
+def test_sp_grasp_input_is_the_closing_region_in_the_hand_frame(scene):
+    sp = SPModels(
+        lambda params, inputs: jnp.full(inputs.shape[0], params),
+        0.25,
+        lambda p, x: jnp.ones(x.shape[0]),
+        None,
+    )
+    scores = score_grasps_and_places(
+        "sp", scene["cloud"], scene["unc"], scene["grasps"][:3], scene["places"].placed_from_cloud, sp=sp
+    )
+    assert np.allclose(np.asarray(scores.grasp_probs), 0.25)
+    inputs = np.asarray(
+        jax.vmap(lambda pose: grasp_input(scene["cloud"], pose))(
+            jnp.asarray(scene["grasps"][:3], jnp.float32)
+        )
+    )
+    assert inputs.shape == (3, GRASP_INPUT_POINTS, 3)
+    assert np.all(np.abs(inputs) <= np.array([0.005, 0.0425, 0.0375]) + 1e-6)
+    assert len(np.unique(inputs[0], axis=0)) > 5, "real points, not padding"
+    placed = np.asarray(
+        place_input(scene["cloud"], jnp.asarray(scene["places"].placed_from_cloud[0], jnp.float32))
+    )
+    assert abs(placed[:, 2].min()) < 1e-6 and np.allclose(
+        (placed.min(0) + placed.max(0))[:2] / 2, 0.0, atol=1e-6
+    )
