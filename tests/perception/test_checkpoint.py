@@ -1,0 +1,65 @@
+"""Checkpoints round-trip; the loaders refuse missing, corrupt and mismatched files with the file's name."""
+
+import dataclasses
+import json
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import TINY_COMP, TINY_SEG, blob_scene
+
+from gpp.errors import GppError
+from gpp.perception.checkpoint import load_checkpoint, load_completer, load_segmenter, save_checkpoint
+from gpp.perception.completion import init_completer
+from gpp.perception.segmentation import init_segmenter, segment
+
+
+def test_round_trip_and_ready_functions(tmp_path, rng):
+    params = init_segmenter(TINY_SEG, seed=4)
+    save_checkpoint(tmp_path / "seg", params, {"note": "test"})
+    fn, loaded = load_segmenter(tmp_path / "seg")
+    assert loaded.config == TINY_SEG
+    cloud = jnp.asarray(blob_scene(rng, 128, 2)[0])
+    # float16 storage: probabilities agree to about 1e-3.
+    np.testing.assert_allclose(fn(cloud[None]).probs[0], segment(params, cloud).probs, atol=5e-3)
+    comp = init_completer(TINY_COMP, seed=5)
+    save_checkpoint(tmp_path / "comp", comp)
+    fn, loaded = load_completer(tmp_path / "comp")
+    assert fn(jnp.zeros((2, 64, 3))).points.shape == (2, 64, 3)
+
+
+def test_missing_files_are_named(tmp_path):
+    with pytest.raises(GppError, match="config.json"):
+        load_segmenter(tmp_path / "nowhere")
+    save_checkpoint(tmp_path / "seg", init_segmenter(TINY_SEG))
+    (tmp_path / "seg" / "params.msgpack").unlink()
+    with pytest.raises(GppError, match="params.msgpack"):
+        load_segmenter(tmp_path / "seg")
+
+
+def test_mismatched_config_is_refused(tmp_path):
+    save_checkpoint(tmp_path / "seg", init_segmenter(TINY_SEG))
+    with pytest.raises(GppError, match="global_width"):
+        load_checkpoint(tmp_path / "seg", config=dataclasses.replace(TINY_SEG, global_width=64))
+    with pytest.raises(GppError, match="segmentation network, expected completion"):
+        load_completer(tmp_path / "seg")
+    # A config.json edited to another architecture no longer matches the stored arrays.
+    document = json.loads((tmp_path / "seg" / "config.json").read_text())
+    document["config"]["head_widths"] = [48]
+    (tmp_path / "seg" / "config.json").write_text(json.dumps(document))
+    with pytest.raises(GppError, match=r"params\.msgpack does not match .*config\.json"):
+        load_segmenter(tmp_path / "seg")
+    document["config"]["no_such_field"] = 1
+    (tmp_path / "seg" / "config.json").write_text(json.dumps(document))
+    with pytest.raises(GppError, match="no_such_field"):
+        load_segmenter(tmp_path / "seg")
+
+
+def test_corrupt_files_are_refused(tmp_path):
+    save_checkpoint(tmp_path / "comp", init_completer(TINY_COMP))
+    (tmp_path / "comp" / "params.msgpack").write_bytes(b"\x00not msgpack")
+    with pytest.raises(GppError, match="params.msgpack"):
+        load_completer(tmp_path / "comp")
+    (tmp_path / "comp" / "config.json").write_text("{not json")
+    with pytest.raises(GppError, match="malformed checkpoint config"):
+        load_completer(tmp_path / "comp")

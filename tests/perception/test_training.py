@@ -1,0 +1,59 @@
+"""Tiny training runs lower the losses; the uncertainty stage leaves the shape network untouched."""
+
+import jax
+import numpy as np
+from conftest import TINY_COMP, TINY_SEG, blob_scene
+
+from gpp.perception.training import TrainConfig, learning_rate, train_completer, train_segmenter
+
+STEPS = TrainConfig(steps=60, batch_size=4, steps_per_call=20, warmup_steps=5, learning_rate=3e-3)
+
+
+def test_segmentation_training_lowers_the_loss(rng):
+    scenes = [blob_scene(rng, TINY_SEG.num_points, int(rng.integers(1, 4))) for _ in range(16)]
+    points = np.stack([s[0] for s in scenes])
+    ids = np.stack([s[1] for s in scenes])
+    _, history = train_segmenter(TINY_SEG, STEPS, points, ids, progress=None)
+    assert history["steps"] == 60
+    assert history["loss"][-1] < 0.8 * history["loss"][0]
+
+
+def _spheres(rng, count, n_partial, n_gt):
+    partial, gt = [], []
+    for _ in range(count):
+        centre = np.array([rng.uniform(0.32, 0.46), rng.uniform(-0.1, 0.1), -0.08 + 0.04])
+        d = rng.normal(size=(n_gt, 3))
+        surface = centre + 0.04 * d / np.linalg.norm(d, axis=1, keepdims=True)
+        gt.append(surface)
+        top = surface[surface[:, 2] > centre[2]]
+        partial.append(top[rng.choice(len(top), n_partial)])
+    return np.asarray(partial, np.float32), np.asarray(gt, np.float32)
+
+
+def test_completion_stages(rng):
+    partial, gt = _spheres(rng, 16, TINY_COMP.num_points_in, 256)
+    shaped, history = train_completer(TINY_COMP, STEPS, partial, gt, "shape", progress=None)
+    assert history["loss"][-1] < 0.8 * history["loss"][0]
+    tuned, history = train_completer(TINY_COMP, STEPS, partial, gt, "uncertainty", init=shaped, progress=None)
+    assert history["loss"][-1] < history["loss"][0]
+    for name in ("encoder", "decoder"):
+        for a, b in zip(jax.tree.leaves(shaped.state[name]), jax.tree.leaves(tuned.state[name]), strict=True):
+            np.testing.assert_array_equal(a, b)
+    changed = [
+        not np.array_equal(a, b)
+        for a, b in zip(
+            jax.tree.leaves(shaped.state["uncertainty"]),
+            jax.tree.leaves(tuned.state["uncertainty"]),
+            strict=True,
+        )
+    ]
+    assert all(changed)
+
+
+def test_learning_rate_schedule_follows_steps_or_time():
+    config = TrainConfig(steps=1000, warmup_steps=100, learning_rate=1.0, max_seconds=10.0)
+    assert learning_rate(config, 0, 0.0) < 0.02
+    assert abs(learning_rate(config, 100, 0.0) - (0.01 + 0.99 * 0.5 * (1 + np.cos(np.pi * 0.1)))) < 1e-6
+    # Halfway in time but early in steps: the time budget sets the progress.
+    assert abs(learning_rate(config, 200, 5.0) - (0.01 + 0.99 * 0.5)) < 1e-6
+    assert abs(learning_rate(config, 1000, 0.0) - 0.01) < 1e-9
