@@ -70,7 +70,7 @@ class CameraConfig:
     backend: str = "auto"  # "jax" (batched kernel), "embree" (trimesh on the host), auto: jax on GPU only
     method: str = "raster"  # JAX kernel: "raster" (windowed ray casting) or "bruteforce"
     window_px: int = 8  # raster window per triangle (S)
-    scenes_per_call: int = 16  # scenes vmapped together inside one jitted map (bounds memory)
+    scenes_per_call: int | None = None  # scenes vmapped together inside one jitted map (None: 64 GPU, 8 CPU)
     min_depth: float = 0.40  # m, nearest surface distance assumed when subdividing meshes for the window
 
     def __post_init__(self) -> None:
@@ -423,7 +423,9 @@ def _batched_renderer(config: CameraConfig, n_views: int):
         return points, obj_ids, normals, valid, overflow
 
     def batched(*arrays):
-        return jax.lax.map(lambda x: one_scene(*x), arrays, batch_size=config.scenes_per_call)
+        on_gpu = jax.default_backend() in ("gpu", "cuda", "rocm")
+        per_call = config.scenes_per_call or (64 if on_gpu else 8)
+        return jax.lax.map(lambda x: one_scene(*x), arrays, batch_size=per_call)
 
     return jax.jit(batched)
 
