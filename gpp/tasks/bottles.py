@@ -51,7 +51,7 @@ class BottlesConfig(TaskConfig):
     max_cycles: int = 2  # one cycle per bottle; reference code
     n_coasters: int = 2  # reference code
     yaw_goals: int = 30  # goal orientations per bottle and coaster; reference code
-    coaster_max_height: float = 0.03  # m above the table: taller segments are bottles (coasters <= 0.02)
+    coaster_max_height: float = 0.025  # m above the table: coasters are <= 0.020 tall, lying bottles >= 0.030
     end_slab: float = 0.005  # m, slab at each end of the axis whose cross-section is compared; reference code
     min_end_points: int = 3  # points an end slab must hold (the slab widens by end_slab until it does)
     coaster_cluster_radius: float = 0.01  # m, linking distance when clustering low obstacle points
@@ -94,18 +94,25 @@ def coasters_from_fixtures(fixtures: Sequence[Any]) -> tuple[np.ndarray, np.ndar
 
 
 def coasters_from_obstacles(obstacles: np.ndarray, config: BottlesConfig) -> list[Coaster]:
-    """Coasters as clusters of obstacle points between 2 mm and `coaster_max_height` above the table."""
+    """Coasters as clusters of obstacle points above the table whose top is below `coaster_max_height`
+    (clusters of taller things, e.g. bottles among the obstacles, are not coasters), largest first."""
     points = check_obstacles(obstacles)
-    low = points[(points[:, 2] > TABLE_Z + 0.002) & (points[:, 2] < TABLE_Z + config.coaster_max_height)]
-    if len(low) < config.min_coaster_points:
+    points = points[points[:, 2] > TABLE_Z + 0.002]
+    if len(points) < config.min_coaster_points:
         return []
-    graph = cKDTree(low).sparse_distance_matrix(
-        cKDTree(low), config.coaster_cluster_radius, output_type="coo_matrix"
-    )
+    tree = cKDTree(points)
+    graph = tree.sparse_distance_matrix(tree, config.coaster_cluster_radius, output_type="coo_matrix")
     count, labels = connected_components(graph, directed=False)
     sizes = np.bincount(labels, minlength=count)
-    clusters = [low[labels == k] for k in np.argsort(-sizes) if sizes[k] >= config.min_coaster_points]
-    return [coaster_from_points(cluster) for cluster in clusters]
+    coasters = []
+    for k in np.argsort(-sizes):
+        cluster = points[labels == k]
+        if (
+            sizes[k] >= config.min_coaster_points
+            and cluster[:, 2].max() < TABLE_Z + config.coaster_max_height
+        ):
+            coasters.append(coaster_from_points(cluster))
+    return coasters
 
 
 def split_bottles_and_coasters(

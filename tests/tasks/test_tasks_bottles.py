@@ -91,6 +91,10 @@ def test_coasters_from_obstacles_and_placed_bottles(rng: np.random.Generator) ->
     coaster_a, coaster_b = _coaster_cloud((0.33, 0.08)), _coaster_cloud((0.45, -0.12))
     goals = bottles.plan_goals([free], np.concatenate([coaster_a, coaster_b]), TaskState(), rng)
     assert len(goals) == 60 and {g.object_index for g in goals} == {0}
+    # A lying bottle among the obstacles is no coaster (its cluster is too tall).
+    other, _ = _lying(model, (0.45, 0.16), 0.0, 1.0)  # x from 0.45 to 0.65, clear of both coasters
+    goals = bottles.plan_goals([free], np.concatenate([coaster_a, other, coaster_b]), TaskState(), rng)
+    assert len(goals) == 60
     # A bottle already standing on coaster b: only coaster a remains, for the free bottle only.
     standing = model + np.array([0.45, -0.12, coaster_b[:, 2].max()])
     goals = bottles.plan_goals([standing, free], np.concatenate([coaster_a, coaster_b]), TaskState(), rng)
