@@ -1,0 +1,971 @@
+"""Simulated episodes of the paper's perception-action loop (Sec. IV, VI), batched and resumable.
+
+One cycle: sense the settled scene, perceive the objects (ground truth or networks), ask the task's
+arrangement planner for goals, plan regrasps (Algorithm 1 + motion planning), execute the plan's
+pick-and-places in the simulated world (grasps judged on the ground truth, the object carried rigidly with
+the hand, released, physics settles the scene, temporary places judged geometrically and physically), then
+re-sense and replan as in MPC until the task's cycle budget ends. A batch of episodes steps in lockstep:
+sensing, physics and grasp judging are batched across episodes, the regrasp planners run in a thread pool.
+
+Every episode is seeded from (seed, episode index) alone, so a resumed run reproduces an uninterrupted one;
+results go to a `gpp.evaluation.results.ResultsLog` as JSON lines the moment they are known.
+Frames: everything is in the world (UR5 base) frame [m]; perceived clouds are planned with identity frames.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import dataclasses
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import mujoco
+import numpy as np
+
+from gpp import frames
+from gpp.errors import GppError, unknown_name
+from gpp.evaluation.results import ResultsLog, episode_record, step_record
+from gpp.planning.components import RobotFeasibility, RobotMotion
+from gpp.planning.regrasp import MotionResult, ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
+from gpp.sim.physics import PhysicsConfig, resolve_backend, simulate
+from gpp.sim.scenes import Scene, SceneConfig, make_scenes
+from gpp.sim.world import World, WorldConfig
+from gpp.transforms import np_apply, np_invert
+
+PERCEPTION_MODES = ("gt", "gt_seg", "full", "gt_seg_no_comp")  # names of gpp.evaluation.paper_tables
+EXECUTION_MODES = ("plan", "first")
+TASK_NAMES = ("canonical", "packing", "bottles", "blocks")
+
+
+def perception_mode(name: str) -> str:
+    """Canonical perception mode name ('gt-seg' and 'gt_seg' both work); unknown -> GppError."""
+    key = str(name).strip().lower().replace("-", "_")
+    if key not in PERCEPTION_MODES:
+        raise unknown_name("perception mode", str(name), [m.replace("_", "-") for m in PERCEPTION_MODES])
+    return key
+
+
+# ---------------------------------------------------------------------------------------------- config
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeConfig:
+    """One evaluated configuration (a column of the paper's tables) and how its episodes run.
+
+    Planner sizes left None take the task's reference values (gpp.tasks default_config()).
+    execution: "plan" executes every pick-and-place of a plan (stopping at the first grasp failure) before
+    re-sensing, so that place execution success is measured per plan as the paper defines it; "first"
+    executes only the first pick-and-place and re-senses (pure MPC).
+    """
+
+    task: str = "canonical"
+    cost: str = "step"
+    perception: str = "gt"
+    split: str = "test1"  # object split or task set; ignored when objects_dir is set
+    objects_dir: str | None = None  # a folder of meshes instead of a split
+    iterations: int | None = None  # Algorithm 1 iterations N (task default: 20 or 30)
+    grasps_per_iteration: int | None = None  # task default: 500 or 100
+    temporary_places_per_iteration: int | None = None  # task default: 3 or 1
+    max_cycles: int | None = None  # perception-action cycles per episode (task default)
+    motion_planning: bool = True  # OMPL motion planning of every plan segment (Sec. IV-B)
+    execution: str = "plan"
+    settle_s: float = 1.0  # s of physics after each release
+    cloud_points: int = 1024  # points per perceived object handed to the planner (the completion size)
+    min_segment_points: int = 20  # objects with fewer observed points are not perceived
+    reachability_grasps: int = 50  # packing: grasps per object for the goal filter (0: no filter)
+
+    def __post_init__(self) -> None:
+        if self.task not in TASK_NAMES:
+            raise unknown_name("task", self.task, TASK_NAMES)
+        from gpp.costs.presets import get_preset
+
+        object.__setattr__(self, "cost", get_preset(self.cost).name)
+        object.__setattr__(self, "perception", perception_mode(self.perception))
+        if self.execution not in EXECUTION_MODES:
+            raise unknown_name("execution mode", self.execution, EXECUTION_MODES)
+        for name in ("iterations", "grasps_per_iteration", "max_cycles"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise GppError(f"{name} must be >= 1, got {value}")
+        if self.temporary_places_per_iteration is not None and self.temporary_places_per_iteration < 0:
+            raise GppError("temporary_places_per_iteration must be >= 0")
+        if self.cloud_points < 16:
+            raise GppError(f"cloud_points must be >= 16, got {self.cloud_points}")
+
+    @property
+    def source(self) -> str:
+        """What `make_scenes` draws objects from: the split name or the mesh folder."""
+        return self.objects_dir if self.objects_dir is not None else self.split
+
+    def results_config(self, seed: int) -> dict[str, Any]:
+        """The JSON dict naming this configuration in results files (its key groups and resumes episodes)."""
+        out = dataclasses.asdict(self)
+        out["split"] = f"objects:{self.objects_dir}" if self.objects_dir is not None else self.split
+        out.pop("objects_dir")
+        out["seed"] = int(seed)
+        return out
+
+    def task_config(self) -> Any:
+        from gpp.tasks import get_task
+
+        return get_task(self.task).default_config()
+
+    def planner_config(self) -> PlannerConfig:
+        """Algorithm 1 settings: the task's reference sizes unless overridden."""
+        tc = self.task_config()
+        return PlannerConfig(
+            iterations=self.iterations or tc.planner_iterations,
+            grasps_per_iteration=self.grasps_per_iteration or tc.grasps_per_iteration,
+            temporary_places_per_iteration=(
+                tc.temporary_places_per_iteration
+                if self.temporary_places_per_iteration is None
+                else self.temporary_places_per_iteration
+            ),
+            motion_planning=self.motion_planning,
+        )
+
+    def cycles(self) -> int:
+        return self.max_cycles or self.task_config().max_cycles
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The seed of episode `episode` of a run seeded `seed` (independent of batching and resumption)."""
+    return int(np.random.SeedSequence([int(seed), int(episode), 8]).generate_state(1, np.uint32)[0])
+
+
+# ------------------------------------------------------------------------------------------ components
+
+
+def _missing(path: Path, what: str) -> GppError:
+    return GppError(f"{what} are not shipped yet: {path} is missing")
+
+
+def load_perception(config: EpisodeConfig) -> tuple[Any, Any]:
+    """(completer params | None, segmenter params | None) that the perception mode needs; GppError naming
+    the missing file when the shipped weights are not there."""
+    if config.perception in ("gt", "gt_seg_no_comp"):
+        return None, None
+    from gpp.perception.checkpoint import default_weights, load_checkpoint
+    from gpp.perception.segmentation import TASK_THRESHOLD
+
+    needed = ["completion"] + (["segmentation"] if config.perception == "full" else [])
+    loaded = {}
+    for kind in needed:
+        path = default_weights(kind, config.task)
+        for name in ("config.json", "params.msgpack"):
+            if not (path / name).is_file():
+                raise _missing(
+                    path / name,
+                    f"the {kind} network weights that perception mode {config.perception!r} needs",
+                )
+        loaded[kind] = load_checkpoint(path, kind)
+    segmenter = loaded.get("segmentation")
+    if segmenter is not None and config.task in TASK_THRESHOLD:
+        segmenter = segmenter.replace(
+            config=dataclasses.replace(segmenter.config, threshold=TASK_THRESHOLD[config.task])
+        )
+    return loaded["completion"], segmenter
+
+
+SP_WEIGHTS = ("sp_grasp", "sp_place")  # assets/weights/<kind>/<task or default>/ (issue 7)
+
+
+def load_sp(config: EpisodeConfig) -> Any:
+    """The SP success networks for the "sp" cost (None for other costs); GppError naming the missing file."""
+    if config.cost != "sp":
+        return None
+    from gpp.perception.checkpoint import default_weights
+
+    for kind in SP_WEIGHTS:
+        path = default_weights(kind, config.task)
+        for name in ("config.json", "params.msgpack"):
+            if not (path / name).is_file():
+                raise _missing(path / name, f"the SP success networks of the 'sp' cost ({kind})")
+    try:
+        from gpp.costs.sp_networks import load_sp_models  # type: ignore[import-not-found]
+    except ModuleNotFoundError:
+        raise GppError(
+            "the SP weights are present but no loader is installed (gpp.costs.sp_networks.load_sp_models)"
+        ) from None
+    return load_sp_models(config.task)
+
+
+def task_cost_config(task_config: Any) -> Any:
+    """The cost estimators' settings for a task (cone angle, beta, MC segmentation threshold)."""
+    from gpp.costs.mc import MCConfig
+    from gpp.costs.scoring import CostConfig
+    from gpp.geometry.antipodal import AntipodalConfig
+
+    antipodal = AntipodalConfig(cone_half_angle_deg=task_config.cone_half_angle_deg)
+    mc = dataclasses.replace(
+        MCConfig(), beta=task_config.beta, segmentation_threshold=task_config.mc_segmentation_threshold
+    )
+    return dataclasses.replace(CostConfig(), antipodal=antipodal, mc=mc)
+
+
+_MOTION_LOCK = threading.Lock()
+
+
+def task_collision_config(task: str) -> Any:
+    """The robot's collision settings for a task: the packing box is an obstacle only where it exists.
+
+    (gpp.robot's default always checks the box, whose floor covers the canonical goal at (-0.39, 0).)
+    """
+    from gpp.robot.collision import CollisionConfig
+
+    return CollisionConfig(packing_box=task == "packing")
+
+
+class _TaskFeasibility(RobotFeasibility):
+    """`RobotFeasibility` with the task's collision settings."""
+
+    def __init__(self, collision: Any, q_reference: Any) -> None:
+        super().__init__(q_reference)
+        self.collision = collision
+
+    def __call__(
+        self, obj_from_hand: np.ndarray, world_from_obj: np.ndarray, obstacles: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        from gpp.robot.feasibility import feasibility_matrix
+
+        feasible, q = feasibility_matrix(
+            np.asarray(obj_from_hand, np.float32),
+            np.asarray(world_from_obj, np.float32),
+            self.obstacles(obstacles),
+            self.q_reference,
+            config=self.collision,
+        )
+        return np.asarray(feasible), np.asarray(q)
+
+
+class _TaskMotion(RobotMotion):
+    """`RobotMotion` with the task's collision settings (one checker per scene and held-object size)."""
+
+    def __init__(self, feasibility: RobotFeasibility, collision: Any) -> None:
+        super().__init__(feasibility)
+        self.collision = collision
+
+    def __call__(
+        self, q_from: np.ndarray, q_to: np.ndarray, obstacles: np.ndarray, held: np.ndarray | None
+    ) -> MotionResult:
+        import jax.numpy as jnp
+
+        from gpp.robot.motion import StateChecker, plan_motion
+
+        voxelised = self.feasibility.obstacles(obstacles)
+        per_scene = self._checkers.get(obstacles, dict)
+        slot = -1 if held is None else len(held)
+        checker = per_scene.get(slot)
+        if checker is None:
+            checker = StateChecker(
+                voxelised, self.collision, attached_hand=held, batch=self.config.segment_batch
+            )
+            per_scene[slot] = checker
+        elif held is not None:
+            checker.attached = jnp.asarray(held, jnp.float32)
+        plan = plan_motion(
+            q_from, q_to, voxelised, self.config, self.collision, attached_hand=held, checker=checker
+        )
+        return MotionResult(bool(plan.found), np.asarray(plan.waypoints))
+
+
+def _components(config: EpisodeConfig, sp: Any) -> Any:
+    """Fresh planner components for one episode (their caches are per episode); OMPL calls serialised."""
+    from gpp.geometry.grasps import GraspSamplerConfig
+    from gpp.planning.components import ComponentOptions, default_components
+
+    cost_config = task_cost_config(config.task_config())
+    options = ComponentOptions(
+        cost_config=cost_config,
+        grasp_sampler=dataclasses.replace(GraspSamplerConfig(), antipodal=cost_config.antipodal),
+        motion_planning=config.motion_planning,
+    )
+    components = default_components(config.cost, options, sp=sp)
+    collision = task_collision_config(config.task)
+    feasibility = _TaskFeasibility(collision, options.q_start)
+    components = dataclasses.replace(
+        components,
+        feasibility=feasibility,
+        plan_motion=_TaskMotion(feasibility, collision) if config.motion_planning else None,
+    )
+    if components.plan_motion is not None:
+        motion = components.plan_motion
+
+        def locked(q_from, q_to, obstacles, held):
+            with _MOTION_LOCK:
+                return motion(q_from, q_to, obstacles, held)
+
+        components = dataclasses.replace(components, plan_motion=locked)
+    return components
+
+
+# ----------------------------------------------------------------------------------------------- state
+
+
+@dataclasses.dataclass
+class _Episode:
+    """Host bookkeeping of one running episode."""
+
+    index: int
+    seed: int
+    scene: Scene
+    world: World
+    qpos: np.ndarray  # (nq,) current state of the simulated world
+    gt_points: list[np.ndarray]  # per object (N_i, 3) ground-truth cloud, model frame
+    gt_normals: list[np.ndarray]
+    rng: np.random.Generator
+    attempt: str
+    started: float
+    cycle: int = 0
+    n_placed: int = 0
+    done: bool = False
+    extra: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    def poses(self) -> np.ndarray:
+        """(n, 4, 4) current ground-truth world_from_model."""
+        return self.world.poses_from_qpos(self.qpos)
+
+    def current_scene(self) -> Scene:
+        return dataclasses.replace(self.scene, world_from_obj=self.poses())
+
+
+@dataclasses.dataclass
+class _Cycle:
+    """One perception-action cycle of one episode: perceived objects, goals, plan, execution outcome."""
+
+    objects: list[ObjectToPlan]
+    gt_ids: list[int]  # ground-truth object each perceived object mostly is (-1 unknown)
+    obstacles: np.ndarray  # (M, 3) world points that are not objects (fixtures, unsegmented)
+    fixture_points: np.ndarray  # (F, 3) sensed fixture points (ground truth ids -1)
+    goals: list[Any] = dataclasses.field(default_factory=list)
+    plan: RegraspPlan | None = None
+    planning_time_s: float = 0.0
+    pair: int = 0  # next pick-and-place of the plan to execute
+    executing: bool = False
+    grasp_success: list[bool] = dataclasses.field(default_factory=list)
+    grasp_antipodal: list[bool] = dataclasses.field(default_factory=list)
+    grasp_objects: list[int] = dataclasses.field(default_factory=list)
+    temp_geometric: list[bool] = dataclasses.field(default_factory=list)
+    temp_physics: list[bool] = dataclasses.field(default_factory=list)
+    reached_goal: bool = False
+    failure: str | None = None
+
+
+# ---------------------------------------------------------------------------------------------- runner
+
+
+@dataclasses.dataclass(frozen=True)
+class RunOptions:
+    """How a run is carried out (not part of the results' configuration).
+
+    batch: episodes stepped in lockstep. workers: planner threads (None: min(batch, CPU cores)).
+    png_dir: write each cycle's regrasp plan picture there. physics_backend: "auto" (MJX on GPU, C MuJoCo
+    on CPU), "mjx" or "mujoco". sensor_backend: gpp.sensor.camera backend.
+    """
+
+    batch: int = 4
+    workers: int | None = None
+    png_dir: str | None = None
+    physics_backend: str = "auto"
+    sensor_backend: str = "auto"
+    show_progress: bool = False
+
+    def __post_init__(self) -> None:
+        if self.batch < 1:
+            raise GppError(f"batch must be >= 1, got {self.batch}")
+        if self.workers is not None and self.workers < 1:
+            raise GppError(f"workers must be >= 1, got {self.workers}")
+
+
+EpisodeCallback = Callable[[dict[str, Any]], None]
+
+
+def run_episodes(
+    task: str = "canonical",
+    split: str = "test1",
+    cost: str = "step",
+    perception: str = "gt",
+    episodes: int = 10,
+    seed: int = 0,
+    results_path: str | Path = "runs/episodes.jsonl",
+    *,
+    config: EpisodeConfig | None = None,
+    options: RunOptions = RunOptions(),
+    on_episode: EpisodeCallback | None = None,
+    **overrides: Any,
+) -> list[dict[str, Any]]:
+    """Run episodes 0..episodes-1 of one configuration, skipping those already in `results_path`.
+
+    task, split, cost, perception: the configuration (the signature eval/reproduce.py calls); `config`
+    replaces them all, `overrides` set other EpisodeConfig fields (e.g. grasps_per_iteration=50).
+    Step and episode records are appended to the JSONL file as they finish; on_episode(record) is called
+    after each episode record is written. Returns the episode records of this configuration (all finished
+    ones in the file, in episode order).
+    """
+    if config is None:
+        config = EpisodeConfig(task=task, split=split, cost=cost, perception=perception, **overrides)
+    elif overrides:
+        config = dataclasses.replace(config, **overrides)
+    if episodes < 0:
+        raise GppError(f"episodes must be >= 0, got {episodes}")
+    log = ResultsLog(results_path)
+    key = config.results_config(seed)
+    todo = [e for e in range(episodes) if not log.is_done(key, e)]
+    runner = _Runner(config, seed, options, log, on_episode) if todo else None
+    progress = _Progress(options.show_progress, episodes, len(log.episodes(key)), config)
+    try:
+        with progress:
+            for start in range(0, len(todo), options.batch):
+                assert runner is not None
+                for record in runner.run_batch(todo[start : start + options.batch]):
+                    progress.advance(record)
+    finally:
+        if runner is not None:
+            runner.close()
+    return sorted(log.episodes(key), key=lambda r: r["episode"])
+
+
+class _Progress:
+    """A rich progress bar: episodes done, task / place success so far, ETA (no-op when hidden)."""
+
+    def __init__(self, show: bool, total: int, done: int, config: EpisodeConfig) -> None:
+        self.show, self.total, self.done = show, total, done
+        self.successes, self.plans, self.executed = 0, 0, 0
+        self.label = f"{config.task} {config.cost} {config.perception.replace('_', '-')}"
+        self._progress = None
+
+    def __enter__(self) -> _Progress:
+        if self.show:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TextColumn,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self._progress = Progress(
+                TextColumn("{task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[stats]}"),
+                TimeElapsedColumn(),
+                TextColumn("ETA"),
+                TimeRemainingColumn(),
+            )
+            self._progress.__enter__()
+            self._task = self._progress.add_task(self.label, total=self.total, completed=self.done, stats="")
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._progress is not None:
+            self._progress.__exit__(*exc)
+
+    def advance(self, record: dict[str, Any]) -> None:
+        self.done += 1
+        self.successes += bool(record.get("task_success"))
+        self.plans += int(record.get("n_plans", 0))
+        self.executed += int(record.get("n_executed", 0))
+        if self._progress is not None:
+            place = f"{self.executed / self.plans:.2f}" if self.plans else "-"
+            stats = f"task success {self.successes}/{self.done}, place exec {place}"
+            self._progress.update(self._task, completed=self.done, stats=stats)
+
+
+class _Runner:
+    """Runs batches of episodes of one configuration in lockstep."""
+
+    def __init__(
+        self,
+        config: EpisodeConfig,
+        seed: int,
+        options: RunOptions,
+        log: ResultsLog,
+        on_episode: EpisodeCallback | None,
+    ) -> None:
+        from gpp.sensor.camera import CameraConfig
+        from gpp.tasks import get_task
+
+        self.config, self.seed, self.options, self.log = config, seed, options, log
+        self.on_episode = on_episode
+        self.key = config.results_config(seed)
+        self.task = get_task(config.task)
+        self.task_config = self.task.default_config()
+        self.planner = config.planner_config()
+        self.sp = load_sp(config)
+        self.completer, self.segmenter = load_perception(config)
+        self.camera = CameraConfig(backend=options.sensor_backend)
+        self.physics = PhysicsConfig(backend=options.physics_backend)
+        self.scene_config = SceneConfig(physics=self.physics)
+        self.world_config = WorldConfig()
+        workers = options.workers or min(options.batch, max(1, _cpu_count()))
+        self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
+        self.cost_config = task_cost_config(self.task_config)
+        self.collision = task_collision_config(config.task)
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True)
+
+    def _map(self, fn: Callable, items: Sequence) -> list:
+        if self.pool is None or len(items) <= 1:
+            return [fn(item) for item in items]
+        return list(self.pool.map(fn, items))
+
+    # ------------------------------------------------------------------------------------------ episodes
+
+    def _start(self, index: int) -> _Episode:
+        from gpp.sensor.ground_truth import ground_truth_cloud
+        from gpp.sim.scenes import scene_world
+
+        seed = episode_seed(self.seed, index)
+        scene = make_scenes(self.config.task, self.config.source, 1, seed, self.scene_config)[0]
+        world, qpos = scene_world(scene, self.world_config)
+        clouds = [ground_truth_cloud(obj) for obj in scene.objects]
+        return _Episode(
+            index=index,
+            seed=seed,
+            scene=scene,
+            world=world,
+            qpos=qpos,
+            gt_points=[np.asarray(p, np.float64) for p, _ in clouds],
+            gt_normals=[np.asarray(n, np.float64) for _, n in clouds],
+            rng=np.random.default_rng([seed, 1]),
+            attempt=ResultsLog.new_attempt(),
+            started=time.perf_counter(),
+        )
+
+    def run_batch(self, indices: Sequence[int]) -> list[dict[str, Any]]:
+        """Run the episodes `indices` to their end in lockstep; returns their episode records."""
+        episodes = [self._start(i) for i in indices]
+        records = []
+        while True:
+            active = [ep for ep in episodes if not ep.done]
+            if not active:
+                break
+            cycles = self._sense_and_perceive(active)
+            self._arrange(active, cycles)
+            self._plan(active, cycles)
+            self._execute(active, cycles)
+            for ep, cycle in zip(active, cycles, strict=True):
+                self._finish_cycle(ep, cycle)
+                if ep.done:
+                    records.append(self._finish_episode(ep))
+        return records
+
+    # ------------------------------------------------------------------------------------ sense, perceive
+
+    def _sense_and_perceive(self, active: Sequence[_Episode]) -> list[_Cycle]:
+        from gpp.sensor.camera import render_clouds
+
+        clouds = render_clouds([ep.current_scene() for ep in active], self.camera)
+        return [self._perceive(ep, cloud) for ep, cloud in zip(active, clouds, strict=True)]
+
+    def _resample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        size = self.config.cloud_points
+        return np.sort(rng.choice(n, size, replace=n < size))
+
+    def _perceive(self, ep: _Episode, cloud: Any) -> _Cycle:
+        mode = self.config.perception
+        rng = np.random.default_rng([ep.seed, 2, ep.cycle])
+        fixture = cloud.ids < 0
+        fixture_points = cloud.points[fixture].astype(np.float64)
+        obstacles = [fixture_points]
+        objects, gt_ids = [], []
+        poses = ep.poses()
+        if mode in ("gt", "gt_seg_no_comp"):
+            for j in range(len(ep.scene.objects)):
+                mine = np.flatnonzero(cloud.ids == j)
+                if len(mine) < self.config.min_segment_points:
+                    continue
+                if mode == "gt":
+                    pick = self._resample(rng, len(ep.gt_points[j]))
+                    points = np_apply(poses[j], ep.gt_points[j][pick])
+                    normals = ep.gt_normals[j][pick] @ poses[j][:3, :3].T
+                else:
+                    pick = mine[self._resample(rng, len(mine))]
+                    points, normals = cloud.points[pick], cloud.normals[pick]
+                ones = np.ones(len(points), np.float32)
+                objects.append(ObjectToPlan(points, normals, ones, ones))
+                gt_ids.append(j)
+        else:
+            from gpp.perception.pipeline import perceive
+
+            first = cloud.view == 0  # the workspace view; packing's second view (the box) is obstacles
+            obstacles.append(cloud.points[~first & ~fixture].astype(np.float64))
+            perceived = perceive(
+                cloud.points[first],
+                self.completer,
+                self.segmenter,
+                cloud.ids[first],
+                self.config.min_segment_points,
+                seed=int(rng.integers(2**31)),
+            )
+            for obj in perceived:
+                pick = self._resample(rng, len(obj.completion_points))
+                points = np.asarray(obj.completion_points, np.float64)[pick]
+                normals = _completion_normals(points)
+                objects.append(
+                    ObjectToPlan(
+                        points,
+                        normals,
+                        np.asarray(obj.completion_certainty)[pick],
+                        np.asarray(obj.completion_segmentation_certainty)[pick],
+                    )
+                )
+                gt_ids.append(int(obj.gt_id))
+        return _Cycle(objects, gt_ids, np.concatenate(obstacles).reshape(-1, 3), fixture_points)
+
+    # -------------------------------------------------------------------------------------------- arrange
+
+    def _arrange(self, active: Sequence[_Episode], cycles: Sequence[_Cycle]) -> None:
+        from gpp.tasks.base import TaskState
+
+        for ep, cycle in zip(active, cycles, strict=True):
+            if not cycle.objects:
+                continue
+            centroids = np.stack([p.mean(axis=0) for p in ep.gt_points])
+            goal_filter = None
+            if self.config.task == "packing" and self.config.reachability_grasps > 0:
+                goal_filter = self._reachability(ep, cycle)
+            state = TaskState(
+                gt_world_from_model=ep.poses(), gt_model_centroids=centroids, goal_filter=goal_filter
+            )
+            rng = np.random.default_rng([ep.seed, 3, ep.cycle])
+            clouds = [o.cloud.astype(np.float64) for o in cycle.objects]
+            cycle.goals = self.task.plan_goals(clouds, cycle.obstacles, state, rng, self.task_config)
+
+    def _reachability(self, ep: _Episode, cycle: _Cycle) -> Callable:
+        from gpp.tasks.reachability import grasp_reachability_filter, robot_feasibility, sample_object_grasps
+
+        rng = np.random.default_rng([ep.seed, 4, ep.cycle])
+        hands = sample_object_grasps(
+            [o.cloud for o in cycle.objects],
+            [o.normals for o in cycle.objects],
+            [np.eye(4)] * len(cycle.objects),
+            self.config.reachability_grasps,
+            rng,
+        )
+        return grasp_reachability_filter(hands, robot_feasibility([cycle.obstacles]))
+
+    # ----------------------------------------------------------------------------------------------- plan
+
+    def _plan(self, active: Sequence[_Episode], cycles: Sequence[_Cycle]) -> None:
+        jobs = [(ep, cycle) for ep, cycle in zip(active, cycles, strict=True) if cycle.goals]
+
+        def one(job: tuple[_Episode, _Cycle]) -> tuple[RegraspPlan, float]:
+            ep, cycle = job
+            start = time.perf_counter()
+            plan = plan_regrasp(
+                cycle.objects,
+                cycle.goals,
+                cycle.obstacles,
+                _components(self.config, self.sp),
+                self.planner,
+                key=jax.random.key(int(np.random.default_rng([ep.seed, 5, ep.cycle]).integers(2**31))),
+            )
+            return plan, time.perf_counter() - start
+
+        for (ep, cycle), (plan, seconds) in zip(jobs, self._map(one, jobs), strict=True):
+            cycle.plan, cycle.planning_time_s = plan, seconds
+            cycle.executing = plan.found
+            if self.options.png_dir is not None:
+                self._draw(ep, cycle)
+
+    def _draw(self, ep: _Episode, cycle: _Cycle) -> None:
+        from gpp.planning.draw import draw_plan
+
+        plan = cycle.plan
+        assert plan is not None
+        index = plan.object_index if plan.object_index is not None else 0
+        path = Path(self.options.png_dir) / f"episode_{ep.index:05d}_cycle_{ep.cycle}.png"
+        draw_plan(plan, cycle.objects[index].in_object_frame().points, path)
+
+    # -------------------------------------------------------------------------------------------- execute
+
+    def _execute(self, active: Sequence[_Episode], cycles: Sequence[_Cycle]) -> None:
+        """Execute the plans' pick-and-places in lockstep: judge grasps, carry, release, settle, judge."""
+        while True:
+            pending = [(ep, c) for ep, c in zip(active, cycles, strict=True) if c.executing]
+            if not pending:
+                return
+            released: list[tuple[_Episode, _Cycle, int, bool]] = []
+            for ep, cycle in pending:
+                outcome = self._pick_and_place(ep, cycle)
+                if outcome is not None:
+                    released.append((ep, cycle, *outcome))
+            temporary = [(ep, c, j) for ep, c, j, temp in released if temp]
+            if temporary:
+                self._judge_temporary(temporary)
+            self._settle([ep for ep, _, _, _ in released])
+            for ep, cycle, _, temp in released:
+                if not temp:
+                    cycle.reached_goal = True
+                    ep.n_placed += 1
+                cycle.pair += 1
+                plan = cycle.plan
+                assert plan is not None
+                if cycle.reached_goal or 2 * cycle.pair >= plan.n_steps or self.config.execution == "first":
+                    cycle.executing = False
+
+    def _pick_and_place(self, ep: _Episode, cycle: _Cycle) -> tuple[int, bool] | None:
+        """Judge the next grasp; on success move the object to its release pose. Returns (object, temporary)
+        or None after a grasp failure (execution of this plan stops)."""
+        from gpp.geometry.judges import judge_grasps
+
+        plan = cycle.plan
+        assert plan is not None
+        pick, place = plan.steps[2 * cycle.pair], plan.steps[2 * cycle.pair + 1]
+        poses = ep.poses()
+        clouds = [
+            (np_apply(pose, pts), nrm @ pose[:3, :3].T)
+            for pose, pts, nrm in zip(poses, ep.gt_points, ep.gt_normals, strict=True)
+        ]
+        arm_ok = self._arm_ok(pick.q, clouds, cycle.fixture_points, pick.world_from_hand)
+        judgement = judge_grasps(
+            clouds,
+            pick.world_from_hand[None],
+            cycle.fixture_points,
+            np.array([arm_ok]),
+            config=self.cost_config.antipodal,
+        )
+        success = bool(np.asarray(judgement.success)[0])
+        cycle.grasp_success.append(success)
+        cycle.grasp_antipodal.append(bool(np.asarray(judgement.antipodal)[0]))
+        target = int(np.asarray(judgement.object_index)[0])
+        cycle.grasp_objects.append(target)
+        if not success:
+            count = int(np.asarray(judgement.objects_in_hand)[0])
+            cycle.failure = (
+                f"grasp {cycle.pair + 1}: {count} objects in the hand"
+                if count != 1
+                else "grasp {}: {}".format(
+                    cycle.pair + 1,
+                    "hand collision"
+                    if bool(np.asarray(judgement.hand_collision)[0])
+                    else ("arm collision" if not arm_ok else "not antipodal"),
+                )
+            )
+            cycle.executing = False
+            return None
+        hand_from_obj = np_invert(pick.world_from_hand) @ poses[target]
+        new_pose = _lift_clear(ep.world, ep.qpos, target, place.world_from_hand @ hand_from_obj)
+        poses[target] = new_pose
+        ep.qpos = ep.world.qpos_from_poses(poses, ep.qpos)
+        return target, place.placement == "temporary"
+
+    def _arm_ok(
+        self,
+        q: np.ndarray,
+        clouds: list[tuple[np.ndarray, np.ndarray]],
+        fixtures: np.ndarray,
+        hand: np.ndarray,
+    ) -> bool:
+        """The arm (shoulder..wrist links) clear of the objects except the grasped one, fixtures, table."""
+        from gpp.geometry.antipodal import _inside, hand_columns
+        from gpp.robot.collision import make_obstacles
+
+        half = self.cost_config.antipodal.half_extents
+        others = [pts for pts, _ in clouds if not np.any(np.asarray(_inside(hand_columns(hand, pts), half)))]
+        obstacles = make_obstacles([fixtures, *others])
+        return bool(_ARM_FREE(np.asarray(q, np.float32), obstacles, self.collision))
+
+    def _judge_temporary(self, temporary: Sequence[tuple[_Episode, _Cycle, int]]) -> None:
+        from gpp.geometry.physics_stability import PhysicsStabilityConfig, judge_placements_physics
+        from gpp.geometry.placements import is_stable_geometric
+
+        physics = PhysicsStabilityConfig(physics=self.physics)
+        models, poses = [], []
+        for ep, cycle, j in temporary:
+            pose = ep.poses()[j]
+            cycle.temp_geometric.append(
+                bool(is_stable_geometric(np_apply(pose, ep.gt_points[j]), table_z=frames.TABLE_Z))
+            )
+            models.append(ep.scene.objects[j])
+            poses.append(pose[None])
+        judgements = judge_placements_physics(models, poses, frames.TABLE_Z, physics)
+        for (_, cycle, _), judgement in zip(temporary, judgements, strict=True):
+            cycle.temp_physics.append(bool(judgement.stable[0]))
+
+    def _settle(self, episodes: Sequence[_Episode]) -> None:
+        """Simulate settle_s of physics in every given episode's world (C MuJoCo batched across episodes,
+        grouped by state size; MJX one episode at a time, since it batches one shared model)."""
+        if not episodes:
+            return
+        n_steps = max(1, round(self.config.settle_s / self.world_config.timestep))
+        groups: dict[Any, list[_Episode]] = {}
+        mjx = resolve_backend(self.physics.backend) == "mjx"
+        for ep in episodes:
+            key = id(ep.world.model) if mjx else (ep.world.model.nq, ep.world.model.nv)
+            groups.setdefault(key, []).append(ep)
+        for group in groups.values():
+            models = [ep.world.model for ep in group]
+            qpos = np.stack([ep.qpos for ep in group])
+            qvel = np.zeros((len(group), models[0].nv))
+            final, _ = simulate(models[0] if len(models) == 1 else models, qpos, qvel, n_steps, self.physics)
+            for ep, q in zip(group, final, strict=True):
+                ep.qpos = q
+
+    # ------------------------------------------------------------------------------------------- records
+
+    def _finish_cycle(self, ep: _Episode, cycle: _Cycle) -> None:
+        plan = cycle.plan
+        planned = cycle.plan is not None
+        if cycle.objects and (planned or not self._task_complete(ep)):
+            found = bool(plan is not None and plan.found)
+            reason = "no goals" if plan is None else plan.reason
+            record = step_record(
+                self.key,
+                ep.index,
+                ep.cycle,
+                plan_found=found,
+                plan_length=plan.n_steps if found else None,
+                planning_time_s=cycle.planning_time_s,
+                place_executed=found and cycle.reached_goal and all(cycle.grasp_success),
+                grasp_success=cycle.grasp_success,
+                grasp_antipodal=cycle.grasp_antipodal,
+                temp_place_stable_geometric=cycle.temp_geometric,
+                temp_place_stable_physics=cycle.temp_physics,
+                reason=reason,
+                failure=cycle.failure,
+                n_objects_perceived=len(cycle.objects),
+                n_goals=len(cycle.goals),
+                cost=plan.cost if found else None,
+                cost_terms=plan.cost_terms if found else {},
+                planned_object_gt=cycle.gt_ids[plan.object_index] if found else None,
+                grasped_objects=cycle.grasp_objects,
+                diagnostics=dataclasses.asdict(plan.diagnostics) if plan is not None else None,
+            )
+            self.log.append_step(record, ep.attempt)
+            ep.extra["n_plans"] = ep.extra.get("n_plans", 0) + int(found)
+            ep.extra["n_executed"] = ep.extra.get("n_executed", 0) + int(record["place_executed"])
+        ep.cycle += 1
+        if (
+            ep.cycle >= self.config.cycles()
+            or not cycle.objects
+            or not cycle.goals
+            or self._task_complete(ep)
+        ):
+            ep.done = True
+
+    def _task_complete(self, ep: _Episode) -> bool:
+        """Whether nothing is left to do (canonical: one attempt; others: the judge says success)."""
+        if self.config.task == "canonical":
+            return False
+        return bool(self._judge(ep).get("task_success"))
+
+    def _truth(self, ep: _Episode) -> Any:
+        from gpp.tasks import EpisodeTruth
+        from gpp.tasks.bottles import coasters_from_fixtures
+
+        centres, radii = (None, None)
+        if self.config.task == "bottles":
+            centres, radii = coasters_from_fixtures(ep.scene.fixtures)
+        points = [np.asarray(obj.mesh.vertices, np.float64) for obj in ep.scene.objects]
+        return EpisodeTruth(points, ep.poses(), centres, radii)
+
+    def _judge(self, ep: _Episode) -> dict[str, Any]:
+        return self.task.judge(self._truth(ep), self.task_config)
+
+    def _finish_episode(self, ep: _Episode) -> dict[str, Any]:
+        verdict = self._judge(ep)
+        fields = {k: v for k, v in verdict.items() if k not in ("task_success",)}
+        record = episode_record(
+            self.key,
+            ep.index,
+            n_placed=ep.n_placed,
+            task_success=bool(verdict["task_success"]),
+            n_cycles=ep.cycle,
+            n_plans=ep.extra.get("n_plans", 0),
+            n_executed=ep.extra.get("n_executed", 0),
+            episode_time_s=time.perf_counter() - ep.started,
+            episode_seed=ep.seed,
+            objects=[obj.name for obj in ep.scene.objects],
+            **fields,
+        )
+        self.log.append_episode(record, ep.attempt)
+        if self.on_episode is not None:
+            self.on_episode(record)
+        return record
+
+
+# ------------------------------------------------------------------------------------------- helpers
+
+
+def _cpu_count() -> int:
+    from gpp.sim.physics import cpu_threads
+
+    return cpu_threads()
+
+
+def _arm_free(q: jax.Array, obstacles: jax.Array, config: Any) -> jax.Array:
+    from gpp.robot.collision import arm_collision_free
+
+    return arm_collision_free(q, obstacles, config)
+
+
+_ARM_FREE = jax.jit(_arm_free, static_argnames=("config",))
+
+
+def _normals_kernel(points: jax.Array) -> jax.Array:
+    from gpp.geometry.cloud import estimate_normals
+
+    return estimate_normals(points, jax.numpy.ones(points.shape[0], bool))
+
+
+_NORMALS = jax.jit(_normals_kernel)
+
+
+def _completion_normals(points: np.ndarray) -> np.ndarray:
+    """(N, 3) outward normals of a completed cloud (k-NN PCA oriented away from its centroid)."""
+    return np.asarray(_NORMALS(np.asarray(points, np.float32)), np.float64)
+
+
+_RELEASE_CLEARANCE = 0.0005  # m, gap under a released object so physics starts without penetration
+_LIFT_STEP = 0.002  # m
+_MAX_LIFT = 0.10  # m
+
+
+def _lift_clear(world: World, qpos: np.ndarray, index: int, world_from_obj: np.ndarray) -> np.ndarray:
+    """The release pose: the planned pose raised until object `index` penetrates nothing by more than 1 mm
+    (the table, fixtures, other objects). A perceived shape that is too small would otherwise be released
+    inside the table or another object and thrown by the contact solver; the hand stops at first contact.
+    """
+    pose = np.array(world_from_obj, dtype=np.float64)
+    model = world.model
+    data = mujoco.MjData(model)
+    body = world.object_body_ids[index]
+    poses = world.poses_from_qpos(qpos)
+    for _ in range(int(_MAX_LIFT / _LIFT_STEP) + 1):
+        poses[index] = pose
+        data.qpos[:] = world.qpos_from_poses(poses, qpos)
+        mujoco.mj_forward(model, data)
+        deepest = 0.0
+        for k in range(data.ncon):
+            contact = data.contact[k]
+            bodies = (model.geom_bodyid[contact.geom1], model.geom_bodyid[contact.geom2])
+            if body in bodies:
+                deepest = min(deepest, float(contact.dist))
+        if deepest > -0.001:
+            break
+        pose[2, 3] += max(_LIFT_STEP, -deepest)
+    pose[2, 3] += _RELEASE_CLEARANCE
+    return pose
+
+
+__all__ = [
+    "EXECUTION_MODES",
+    "PERCEPTION_MODES",
+    "EpisodeConfig",
+    "RunOptions",
+    "episode_seed",
+    "load_perception",
+    "load_sp",
+    "perception_mode",
+    "run_episodes",
+]
