@@ -127,19 +127,24 @@ def _bottle(rng: np.random.Generator, builder: ShapeBuilder) -> None:
 
 
 def _mug(rng: np.random.Generator, builder: ShapeBuilder) -> None:
-    """Tapered cup with a flat-bottomed cavity and a round or D-shaped handle on +x."""
+    """Straight, tapered or barrel cup with a flat-bottomed cavity and a round or D-shaped handle on +x."""
     radius, height = 1.0, rng.uniform(1.4, 2.6)
     taper = rng.uniform(1.0, 1.2)
     wall = rng.uniform(0.07, 0.12)
     floor = rng.uniform(0.1, 0.18)
+    barrel = rng.uniform(0.04, 0.1) if rng.random() < 0.3 else 0.0
 
     def r_out(z: float) -> float:
-        return radius + (radius * taper - radius) * z / height
+        return radius + (radius * taper - radius) * z / height + barrel * np.sin(np.pi * z / height)
 
-    z = np.array([0.0, 0.06, floor, floor, height])
-    outer = np.array([0.93 * radius, r_out(0.06), r_out(floor), r_out(floor), r_out(height)])
-    inner = np.array([0.0, 0.0, 0.0, r_out(floor) - wall, r_out(height) - wall])
-    builder.revolve(Profile(z=z, r_out=outer, r_in=inner, segments=24, sector_size=3))
+    z = np.array([0.0, 0.06, floor, floor] + ([0.35 * height, 0.65 * height] if barrel else []) + [height])
+    outer = np.array([0.93 * radius] + [r_out(v) for v in z[1:]])
+    inner = np.concatenate([[0.0, 0.0, 0.0], [r_out(v) - wall for v in z[3:]]])
+    builder.revolve(
+        Profile(
+            z=z, r_out=outer, r_in=inner, segments=24, sector_size=3, merge_tolerance=SHELL_MERGE_TOLERANCE
+        )
+    )
 
     z_top = height * rng.uniform(0.72, 0.88)
     z_bottom = max(height * rng.uniform(0.18, 0.4), floor + 0.15)
@@ -268,8 +273,8 @@ def _box(rng: np.random.Generator, builder: ShapeBuilder) -> None:
 
 
 def _car(rng: np.random.Generator, builder: ShapeBuilder) -> None:
-    """Body, cabin and four wheels (sedan, hatchback, pickup or sports car); long axis x."""
-    style = rng.choice(["sedan", "hatchback", "pickup", "sports"])
+    """Body, cabin and four wheels (sedan, hatchback, pickup, sports car or van); long axis x."""
+    style = rng.choice(["sedan", "hatchback", "pickup", "sports", "van"])
     length, width = 1.0, rng.uniform(0.38, 0.48)
     wheel_r = rng.uniform(0.09, 0.12)
     wheel_w = rng.uniform(0.06, 0.09)
@@ -282,9 +287,14 @@ def _car(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         box_points([-half_l, -half_w, bottom], [half_l, half_w, bottom + 0.5 * body_h]),
         box_points([-half_l + 0.03, -half_w, top - 0.01], [half_l - nose, half_w, top]),
     )
-    cabin_h = rng.uniform(0.12, 0.18) * (0.75 if style == "sports" else 1.0)
-    cabin_len = {"sedan": 0.5, "hatchback": 0.6, "pickup": 0.3, "sports": 0.4}[str(style)] * length
-    cabin_back = {"sedan": -0.25, "hatchback": -0.45, "pickup": -0.05, "sports": -0.3}[str(style)] * length
+    cabin_h = rng.uniform(0.12, 0.18) * {"sports": 0.75, "van": 1.6}.get(str(style), 1.0)
+    cabin_len = {"sedan": 0.5, "hatchback": 0.6, "pickup": 0.3, "sports": 0.4, "van": 0.8}[
+        str(style)
+    ] * length
+    cabin_back = {"sedan": -0.25, "hatchback": -0.45, "pickup": -0.05, "sports": -0.3, "van": -0.49}[
+        str(style)
+    ]
+    cabin_back *= length
     slope_front, slope_back = rng.uniform(0.08, 0.16), rng.uniform(0.03, 0.12)
     cw = half_w * rng.uniform(0.8, 0.92)
     builder.hull(
