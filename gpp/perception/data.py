@@ -55,7 +55,8 @@ class SceneView:
     """One sensed scene for the data generator.
 
     points: (n, 3) world [m]; ids: (n,) object index into objects or -1 (fixture/background);
-    objects: per object (category, name, gt_world (G, 3) ground-truth surface points in the world frame [m]).
+    objects: per object (category, name, gt_world (G, 3) ground-truth surface points in the world frame [m],
+    or None when the object has no ground-truth cloud).
     """
 
     points: np.ndarray
@@ -184,6 +185,9 @@ def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[Sc
                     if obj.name not in gt_cache:
                         gt_cache[obj.name] = ground_truth_points(obj)
                     model_points = gt_cache[obj.name]
+                    if len(model_points) == 0:  # no ground truth: segmentation sample only
+                        described.append((obj.category, obj.name, None))
+                        continue
                     pick = rng.choice(
                         len(model_points), config.gt_points, replace=len(model_points) < config.gt_points
                     )
@@ -239,7 +243,7 @@ def make_shard(config: DataConfig, index: int, attempt: int = 0) -> dict[str, np
             seg_counts.append(len(view.objects))
             for i, (cat, obj_name, gt_world) in enumerate(view.objects):
                 mine = np.flatnonzero(view.ids == i)
-                if len(mine) < config.min_segment_points:
+                if len(mine) < config.min_segment_points or gt_world is None:
                     continue
                 partial.append(view.points[mine[_resample(len(mine), config.partial_points, rng)]])
                 gt.append(gt_world)
