@@ -130,3 +130,42 @@ def test_load_folder_and_match(tmp_path) -> None:
     assert len(episodes) == 5 and len(steps) == 5
     assert len(matching(episodes, {"cost": "step"})) == 2
     assert len(matching(steps, {"task": "canonical", "cost": "sp"})) == 3
+
+
+def _fake_run(path, episodes: int, kill_at: int | None = None) -> None:
+    """A seeded stand-in for the episode runner: 2 steps per episode; raises mid-episode `kill_at`."""
+    log = ResultsLog(path)
+    for episode in range(episodes):
+        if log.is_done(CONFIG, episode):
+            continue
+        rng = np.random.default_rng([7, episode])
+        attempt = log.new_attempt()
+        placed = 0
+        for step in range(2):
+            ok = bool(rng.random() < 0.7)
+            placed += ok
+            log.append_step(_step(episode, step, ok), attempt)
+            if episode == kill_at and step == 0:
+                raise KeyboardInterrupt  # killed between two records
+        log.append_episode(
+            episode_record(CONFIG, episode, n_placed=placed, task_success=placed == 2), attempt
+        )
+
+
+def _content(path) -> list[dict]:
+    log = ResultsLog(path)
+    records = sorted(log.steps(CONFIG) + log.episodes(CONFIG), key=lambda r: (r["episode"], r["kind"]))
+    return [{k: v for k, v in r.items() if k != "attempt"} for r in records]
+
+
+def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path) -> None:
+    _fake_run(tmp_path / "straight.jsonl", 6)
+    with pytest.raises(KeyboardInterrupt):
+        _fake_run(tmp_path / "killed.jsonl", 6, kill_at=3)
+    with open(tmp_path / "killed.jsonl", "ab") as handle:
+        handle.write(b'{"kind": "episode", "conf')  # and a torn write on top
+    with pytest.warns(RuntimeWarning, match="truncated"):
+        assert len(ResultsLog(tmp_path / "killed.jsonl").episodes(CONFIG)) == 3
+    with pytest.warns(RuntimeWarning, match="truncated"):
+        _fake_run(tmp_path / "killed.jsonl", 6)
+    assert _content(tmp_path / "killed.jsonl") == _content(tmp_path / "straight.jsonl")
