@@ -49,6 +49,11 @@ def test_settled_scenes_rest_inside_workspace_without_interpenetration(packing_s
     assert not np.allclose(packing_scenes[0].world_from_obj, packing_scenes[1].world_from_obj)
 
 
+def test_generated_household_objects_do_not_interpenetrate():
+    for scene in S.make_scenes("canonical", "test1", 2, seed=11):
+        assert len(scene.objects) == 5 and _max_penetration(scene) < 0.002
+
+
 def test_deterministic_from_seed(packing_scenes):
     again = S.make_scenes("packing", primitive_pool(), 1, seed=7)[0]
     assert [o.name for o in again.objects] == [o.name for o in packing_scenes[0].objects]
