@@ -27,8 +27,9 @@ class GraspSamplerConfig:
     antipodal: AntipodalConfig = DEFAULT_ANTIPODAL
     collision_voxel: float = 0.005  # m, voxel grid of the hand-collision check; reference code
     max_pair_points: int = 2048  # pair pre-filter on at most this many points (random subset), O(N^2)
-    candidates_per_round: int = 4  # candidate poses drawn per missing grasp and round
-    max_rounds: int = 6  # give up after this many rounds (returns fewer grasps)
+    initial_acceptance: float = 0.25  # assumed fraction of candidates kept, before one round measures it
+    max_batch: int = 16384  # candidate poses checked per round at most
+    max_rounds: int = 8  # give up after this many rounds (returns fewer grasps)
 
 
 DEFAULT_GRASP_SAMPLER = GraspSamplerConfig()
@@ -163,12 +164,14 @@ def sample_grasps(
     if n <= 0 or len(pairs) == 0:
         return empty
     half_depth = config.antipodal.half_extents[2]
-    kept_poses, kept_contacts, tested = [], [], 0
+    kept_poses, kept_contacts, tested, accepted = [], [], 0, 0
     for _ in range(config.max_rounds):
-        missing = n - sum(len(p) for p in kept_poses)
+        missing = n - accepted
         if missing <= 0:
             break
-        batch = missing * config.candidates_per_round
+        # size the round from the acceptance measured so far, so that one round usually suffices
+        acceptance = accepted / tested if tested else config.initial_acceptance
+        batch = int(np.clip(np.ceil(1.3 * missing / max(acceptance, 1e-3)), 64, config.max_batch))
         chosen = pairs[rng.integers(0, len(pairs), batch)]
         poses = hand_poses_from_pairs(
             points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
@@ -177,6 +180,7 @@ def sample_grasps(
         tested += batch
         kept_poses.append(poses[ok][:missing])
         kept_contacts.append(contacts[ok][:missing])
+        accepted += len(kept_poses[-1])
     if not kept_poses:
         return empty
     return GraspSamples(np.concatenate(kept_poses), np.concatenate(kept_contacts).astype(np.int64), tested)
