@@ -212,22 +212,31 @@ def _points_in_boxes(points_local: jnp.ndarray, boxes: jnp.ndarray, margin: floa
     return jnp.any(jnp.all(inside, axis=-1))
 
 
-def _segment_aabb_distance(a: jnp.ndarray, b: jnp.ndarray, box: jnp.ndarray, iterations: int = 24):
-    """Distance [m] from segment a-b to an axis-aligned box (2,3) by ternary search (convex in t)."""
+def _segment_aabb_distance(a: jnp.ndarray, b: jnp.ndarray, box: jnp.ndarray) -> jnp.ndarray:
+    """Exact distance [m] from segment a-b to an axis-aligned box (2,3).
 
-    def dist(t):
-        p = a + t * (b - a)
-        return jnp.linalg.norm(jnp.maximum(jnp.maximum(box[0] - p, p - box[1]), 0.0))
-
-    def body(_, bounds):
-        lo, hi = bounds
-        m1, m2 = lo + (hi - lo) / 3.0, hi - (hi - lo) / 3.0
-        left = dist(m1) <= dist(m2)
-        return jnp.where(left, lo, m1), jnp.where(left, m2, hi)
-
-    zero = jnp.zeros((), a.dtype)
-    lo, hi = jax.lax.fori_loop(0, iterations, body, (zero, zero + 1.0))
-    return jnp.minimum(jnp.minimum(dist(zero), dist(zero + 1.0)), dist(0.5 * (lo + hi)))
+    Along the segment p(t) = a + t (b - a) the squared distance is a sum over axes of (p_i - bound_i)^2 for
+    the axes where p is outside the slab: piecewise quadratic with breaks where p_i crosses a slab face.
+    Between consecutive breaks the active axes are fixed, so the minimum of each piece is its quadratic's
+    vertex clipped to the piece; the overall minimum is the least of these.
+    """
+    d = b - a
+    safe = jnp.where(jnp.abs(d) > 1e-12, d, 1e-12)
+    crossings = jnp.clip(jnp.concatenate([(box[0] - a) / safe, (box[1] - a) / safe]), 0.0, 1.0)
+    breaks = jnp.sort(jnp.concatenate([jnp.zeros(1, a.dtype), crossings, jnp.ones(1, a.dtype)]))  # (8,)
+    lo, hi = breaks[:-1], breaks[1:]
+    mid = a[None] + (0.5 * (lo + hi))[:, None] * d[None]  # (7, 3) one point inside each piece
+    below, above = mid < box[0], mid > box[1]
+    bound = jnp.where(below, box[0], jnp.where(above, box[1], 0.0))
+    active = below | above
+    # minimise sum_active (a_i + t d_i - bound_i)^2 over t in [lo, hi]
+    offset = jnp.where(active, a[None] - bound, 0.0)
+    slope = jnp.where(active, d[None], 0.0)
+    vertex = -jnp.sum(offset * slope, axis=1) / jnp.maximum(jnp.sum(slope * slope, axis=1), 1e-12)
+    t = jnp.clip(vertex, lo, hi)
+    p = a[None] + t[:, None] * d[None]
+    gap = jnp.maximum(jnp.maximum(box[0] - p, p - box[1]), 0.0)
+    return jnp.sqrt(jnp.min(jnp.sum(gap * gap, axis=1)))
 
 
 def _obb_aabb_overlap(world_from_box: jnp.ndarray, half: jnp.ndarray, box: jnp.ndarray, margin: float):

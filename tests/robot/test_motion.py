@@ -1,0 +1,94 @@
+"""Motion planning: around a wall the straight line hits, 'no motion plan' for an impossible query."""
+
+import time
+
+import jax.numpy as jnp
+import numpy as np
+
+from gpp.robot import HOME_Q, ik_hand, make_obstacles
+from gpp.robot.kinematics import nearest_equivalent
+from gpp.robot.motion import (
+    NO_MOTION_PLAN,
+    MotionConfig,
+    StateChecker,
+    interpolate,
+    plan_motion,
+    time_parametrise,
+)
+
+
+def _down(x, y, z):
+    pose = np.eye(4)
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+def _ik_near(pose, reference):
+    solutions, valid = ik_hand(jnp.asarray(pose, jnp.float32))
+    solutions = np.asarray(nearest_equivalent(solutions, jnp.asarray(reference, jnp.float32)))
+    distance = np.where(np.asarray(valid), np.sum((solutions - reference) ** 2, axis=1), np.inf)
+    return solutions[np.argmin(distance)].astype(np.float64)
+
+
+def _wall():
+    # A 0.35 x 0.43 m wall across the straight path, points every 2 cm (no capsule fits through).
+    grid = np.mgrid[0.25:0.60:0.02, -0.01:0.011:0.02, -0.08:0.35:0.02].reshape(3, -1).T
+    return make_obstacles([grid], voxel_size=0.02)
+
+
+def test_plan_around_a_wall_is_collision_free_at_fine_resolution():
+    home = np.asarray(HOME_Q)
+    q_start, q_goal = _ik_near(_down(0.40, -0.22, 0.0), home), _ik_near(_down(0.40, 0.22, 0.0), home)
+    checker = StateChecker(_wall())
+    assert checker.state_valid(q_start) and checker.state_valid(q_goal)
+    assert not checker.check(interpolate(q_start, q_goal, 0.01), stop_at_first_invalid=False).all()
+    plan = plan_motion(q_start, q_goal, None, MotionConfig(rrt_connect_time=20.0), checker=checker)
+    assert plan.found and plan.reason == "" and plan.method in ("rrt_connect", "rrt_star")
+    np.testing.assert_allclose(plan.waypoints[0], q_start)
+    np.testing.assert_allclose(plan.waypoints[-1], q_goal)
+    dense = np.concatenate(
+        [interpolate(a, b, 0.002) for a, b in zip(plan.waypoints[:-1], plan.waypoints[1:], strict=True)]
+    )
+    assert checker.check(dense, stop_at_first_invalid=False).all()
+    # Timing: no joint exceeds its velocity limit on any segment, and sampling hits the waypoints.
+    velocity = np.abs(np.diff(plan.waypoints, axis=0)) / np.diff(plan.times)[:, None]
+    assert np.all(velocity <= np.pi + 1e-9)
+    np.testing.assert_allclose(plan.sample(plan.times), plan.waypoints, atol=1e-12)
+
+
+def test_straight_line_when_free_and_impossible_query_times_out():
+    home = np.asarray(HOME_Q)
+    # Free space: the straight joint line is taken.
+    checker_free = StateChecker(make_obstacles([np.array([[2.0, 2.0, 2.0]])]))
+    target = _ik_near(_down(0.35, 0.10, 0.05), home)
+    plan = plan_motion(home, target, None, checker=checker_free)
+    assert plan.found and plan.method == "straight" and len(plan.waypoints) == 2
+    # Impossible: a spherical shell of points (radius 0.75 m about the shoulder) with the table closes the
+    # arm in; elbow-up and elbow-down versions of one hand pose are connected only through a straight
+    # elbow (q3 = 0, 0.82 m from shoulder to wrist), which does not fit, and the elbow limit is +-pi.
+    rng = np.random.default_rng(0)
+    directions = rng.normal(size=(6000, 3))
+    shell = 0.75 * directions / np.linalg.norm(directions, axis=1, keepdims=True) + [0.0, 0.0, 0.089159]
+    shell = shell[shell[:, 2] > -0.08]
+    checker = StateChecker(make_obstacles([shell], voxel_size=0.02))
+    checker.warm_up()
+    elbow_up = _ik_near(_down(0.39, 0.0, 0.22), home)
+    elbow_down = elbow_up.copy()
+    solutions, valid = ik_hand(jnp.asarray(_down(0.39, 0.0, 0.22), jnp.float32))
+    solutions, valid = np.asarray(solutions), np.asarray(valid)
+    same_shoulder = valid & (np.abs(solutions[:, 0] - np.angle(np.exp(1j * elbow_up[0]))) < 1e-3)
+    elbow_down = solutions[same_shoulder & (np.sign(solutions[:, 2]) != np.sign(elbow_up[2]))]
+    elbow_down = [q for q in elbow_down if checker.state_valid(q)][0]
+    assert checker.state_valid(elbow_up)
+    config = MotionConfig(rrt_connect_time=1.0, rrt_star_time=1.0, simplify_time=0.1)
+    began = time.perf_counter()
+    plan = plan_motion(elbow_up, elbow_down, None, config, checker=checker)
+    elapsed = time.perf_counter() - began
+    assert not plan.found and plan.reason == NO_MOTION_PLAN and len(plan.waypoints) == 0
+    assert elapsed < 1.0 + 1.0 + 3.0  # both time limits plus slack for the straight-line check
+
+
+def test_time_parametrise_respects_the_slowest_joint():
+    waypoints = np.array([[0.0] * 6, [1.0, 0.5, 0, 0, 0, 0], [1.0, 0.5, 0, 0, 0, 2.0]])
+    times = time_parametrise(waypoints, (1.0, 0.25, 1.0, 1.0, 1.0, 4.0))
+    np.testing.assert_allclose(times, [0.0, 2.0, 2.5])
