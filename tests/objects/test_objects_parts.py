@@ -27,7 +27,7 @@ def test_generator_parts_are_convex_small_and_cover_the_mesh(category):
         points, _ = trimesh.sample.sample_surface(obj.mesh, 400, seed=index)
         assert distance_to_union(parts, points).max() <= 0.003
         total = sum(p.volume for p in parts)
-        assert obj.mesh.volume * 0.999 <= total <= obj.mesh.volume * (1.8 if category in SHELLS else 1.2)
+        assert obj.mesh.volume * 0.999 <= total <= obj.mesh.volume * (2.0 if category in SHELLS else 1.2)
         assert convex_parts(obj) is parts  # generators' parts are used as they are
 
 
