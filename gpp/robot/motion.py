@@ -164,10 +164,9 @@ class StateChecker:
         sweep_step: float = MotionConfig.sweep_step,
     ) -> None:
         self.obstacles = jnp.asarray(obstacles, jnp.float32)
-        self.attached = None if attached_hand is None else jnp.asarray(attached_hand, jnp.float32)
         self.batch = int(batch)
         self.resolution, self.sweep_step = float(resolution), float(sweep_step)
-        self.radii = sweep_radii(attached_hand)
+        self.attached = attached_hand
         self.lower, self.upper = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
         half = 0.5 * self.sweep_step
         self.config = config
@@ -182,6 +181,17 @@ class StateChecker:
         )
         self.calls = 0
         self.states_checked = 0
+
+    @property
+    def attached(self) -> jnp.ndarray | None:
+        """(M, 3) held-object points in the hand frame [m], or None. Setting it (same M: no recompile)
+        also updates the sweep radii the motion checks use."""
+        return self._attached
+
+    @attached.setter
+    def attached(self, attached_hand: np.ndarray | None) -> None:
+        self._attached = None if attached_hand is None else jnp.asarray(attached_hand, jnp.float32)
+        self.radii = sweep_radii(None if attached_hand is None else np.asarray(attached_hand))
 
     def _run(self, states: np.ndarray, config: CollisionConfig, size: int, stop: bool) -> np.ndarray:
         states = np.asarray(states, np.float32).reshape(-1, 6)
