@@ -55,6 +55,9 @@ class Args:
     """At most this many scenes for the one-at-a-time references (their rate is per scene anyway)."""
     mjx_settle: bool | None = None
     """Measure MJX settling (default: only on a GPU)."""
+    anchor: bool = False
+    """The issue's anchor instead of the task scene: 6 convex 12-sided cylinders dropped into the packing box,
+    every pair colliding (box walls included); env-steps/s only."""
 
 
 def _timed(fn, repeat: int = 1) -> float:
@@ -85,6 +88,40 @@ def _drop_states(world: W.World, objects, batch: int, config: S.SceneConfig, see
     return np.stack(states)
 
 
+def _anchor_objects() -> tuple:
+    """Six convex 12-sided cylinders (r 3 cm, h 8 cm): the issue's measured anchor scene."""
+    import trimesh
+
+    from gpp.objects.model import ObjectModel
+
+    objects = []
+    for index in range(6):
+        mesh = trimesh.creation.cylinder(radius=0.03, height=0.08, sections=12)
+        mesh.apply_translation([0.0, 0.0, 0.04])
+        objects.append(ObjectModel(f"cylinder_{index}", "cylinder", mesh, convex_parts=(mesh,)))
+    return tuple(objects)
+
+
+def _anchor_states(world: W.World, batch: int, seed: int) -> np.ndarray:
+    """Cylinders stacked at random x-y over the box floor, 1 cm apart, random orientations."""
+    from scipy.spatial.transform import Rotation
+
+    from gpp import frames
+
+    rng = np.random.default_rng(seed)
+    (cx, cy), (ix, iy, _), wall = frames.PACKING_BOX_XY, frames.PACKING_BOX_INTERIOR, frames.PACKING_BOX_WALL
+    states = []
+    for _ in range(batch):
+        poses = np.tile(np.eye(4), (world.n_objects, 1, 1))
+        for k in range(world.n_objects):
+            poses[k, :3, :3] = Rotation.random(random_state=rng).as_matrix()
+            poses[k, 0, 3] = cx + rng.uniform(-ix / 2 + 0.06, ix / 2 - 0.06)
+            poses[k, 1, 3] = cy + rng.uniform(-iy / 2 + 0.06, iy / 2 - 0.06)
+            poses[k, 2, 3] = frames.TABLE_Z + wall + 0.06 + 0.1 * k
+        states.append(world.qpos_from_poses(poses))
+    return np.stack(states)
+
+
 def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: bool, batch: int) -> dict:
     """env-steps/s of the three simulators from the same drop states (B, nq).
 
@@ -98,9 +135,11 @@ def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: 
     n_single = min(batch, cap)
     single = P.PhysicsConfig("mujoco", n_threads=1)
     seconds = _timed(
-        lambda: [P.simulate(model, qpos[i : i + 1], qvel[i : i + 1], steps, single) for i in range(n_single)]
+        lambda: [
+            P.simulate(model, qpos[i : i + 1], qvel[i : i + 1], c_steps, single) for i in range(n_single)
+        ]
     )
-    row["mujoco_one_scene"] = n_single * steps / seconds
+    row["mujoco_one_scene"] = n_single * c_steps / seconds
     # mujoco.rollout over all CPU threads
     threads = P.cpu_threads()
     pooled = P.PhysicsConfig("mujoco", n_threads=threads)
@@ -187,6 +226,9 @@ def main(args: Args) -> None:
     )
     config = S.SceneConfig(world=world_config)
     fixtures = layout.sample_fixtures(np.random.default_rng(args.seed))
+    if args.anchor:
+        objects, fixtures = _anchor_objects(), W.packing_box_fixtures()
+        config = dataclasses.replace(config, filter_far_fixtures=False)
     world = W.build_world(objects, fixtures, config.world_config())
     P.import_mjx()  # keeps its "Failed to import warp" banner off stdout
     from mujoco.mjx._src.collision_driver import geom_pairs  # pair count for the record
@@ -211,9 +253,14 @@ def main(args: Args) -> None:
     step_rows, settle_rows, sensor_rows = [], [], []
     settled: list = []
     for batch in batches:
-        qpos = _drop_states(world, objects, batch, config, args.seed)
+        if args.anchor:
+            qpos = _anchor_states(world, batch, args.seed)
+        else:
+            qpos = _drop_states(world, objects, batch, config, args.seed)
         step_rows.append(bench_steps(world, qpos, steps, args.reference_cap, on_gpu, batch))
         print(_table("env-steps/s", step_rows[-1:], list(step_rows[-1])), flush=True)
+        if args.anchor:
+            continue
         row, scenes = bench_settle(objects, args, config, batch, mjx_settle)
         settle_rows.append(row)
         settled = scenes if len(scenes) > len(settled) else settled
@@ -222,8 +269,9 @@ def main(args: Args) -> None:
         print(_table("clouds rendered/s", sensor_rows[-1:], list(sensor_rows[-1])), flush=True)
     print()
     print(_table("env-steps/s", step_rows, list(step_rows[0])))
-    print(_table("scenes settled/s", settle_rows, list(settle_rows[-1])))
-    print(_table("clouds rendered/s", sensor_rows, list(sensor_rows[0])))
+    if settle_rows:
+        print(_table("scenes settled/s", settle_rows, list(settle_rows[-1])))
+        print(_table("clouds rendered/s", sensor_rows, list(sensor_rows[0])))
     result = {
         "setup": setup,
         "env_steps_per_s": step_rows,
