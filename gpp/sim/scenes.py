@@ -143,17 +143,28 @@ def _sample_objects(
 # ----------------------------------------------------------------------------------------------- drops
 
 
-def _drop_pose(obj: ObjectModel, rng: np.random.Generator, bottom_z: float) -> tuple[np.ndarray, float]:
-    """Random orientation, xy over the workspace, lowest point at bottom_z. Returns (pose, height)."""
+def _drop_pose(
+    obj: ObjectModel, rng: np.random.Generator, bottom_z: float, fixtures: Sequence[Fixture] = ()
+) -> tuple[np.ndarray, float]:
+    """Random orientation, xy over the workspace, lowest point at bottom_z. Returns (pose, height).
+
+    The footprint's centre avoids the coasters among `fixtures` (so that no bottle starts on a coaster)
+    when a free spot is found in 100 tries.
+    """
     rotation = Rotation.random(random_state=rng).as_matrix()
     vertices = obj.mesh.vertices @ rotation.T
     lo, hi = vertices.min(axis=0), vertices.max(axis=0)
     centre_xy = (lo[:2] + hi[:2]) / 2.0
     half_xy = (hi[:2] - lo[:2]) / 2.0
-    target = []
-    for axis, (a, b) in enumerate((frames.WORKSPACE_X, frames.WORKSPACE_Y)):
-        inset = min(half_xy[axis], (b - a) / 2.0 - 1e-3)
-        target.append(rng.uniform(a + inset, b - inset))
+    coasters = [f for f in fixtures if f.shape == "cylinder"]
+    for _ in range(100):
+        target = []
+        for axis, (a, b) in enumerate((frames.WORKSPACE_X, frames.WORKSPACE_Y)):
+            inset = min(half_xy[axis], (b - a) / 2.0 - 1e-3)
+            target.append(rng.uniform(a + inset, b - inset))
+        clear = min(half_xy) + 0.005
+        if all(np.hypot(target[0] - c.pos[0], target[1] - c.pos[1]) > c.size[0] + clear for c in coasters):
+            break
     pose = np.eye(4)
     pose[:3, :3] = rotation
     pose[:2, 3] = np.asarray(target) - centre_xy
@@ -161,14 +172,24 @@ def _drop_pose(obj: ObjectModel, rng: np.random.Generator, bottom_z: float) -> t
     return pose, float(hi[2] - lo[2])
 
 
+def _drop_floor(fixtures: Sequence[Fixture], gap: float) -> float:
+    """Lowest drop height [m]: `gap` above the table or above the tallest coaster."""
+    tops = [f.pos[2] + f.size[-1] for f in fixtures if f.shape == "cylinder"]
+    return max([frames.TABLE_Z, *tops]) + gap
+
+
 def _stacked_drops(
-    objects: Sequence[ObjectModel], rng: np.random.Generator, floor_z: float, gap: float
+    objects: Sequence[ObjectModel],
+    rng: np.random.Generator,
+    floor_z: float,
+    gap: float,
+    fixtures: Sequence[Fixture] = (),
 ) -> np.ndarray:
     """(n,4,4) drop poses, objects stacked in random order with `gap` between them, the lowest at floor_z."""
     poses = np.zeros((len(objects), 4, 4))
     z = floor_z
     for index in rng.permutation(len(objects)):
-        poses[index], height = _drop_pose(objects[index], rng, z)
+        poses[index], height = _drop_pose(objects[index], rng, z, fixtures)
         z += height + gap
     return poses
 
@@ -212,14 +233,8 @@ class _Pending:
 
 
 def _restart(p: _Pending, config: SceneConfig) -> None:
-    floor = (
-        frames.TABLE_Z
-        + config.drop_gap
-        + max(
-            (f.pos[2] + f.size[-1] - frames.TABLE_Z for f in p.fixtures if f.shape == "cylinder"), default=0.0
-        )
-    )
-    poses = _stacked_drops(p.objects, p.rng, floor, config.drop_gap)
+    floor = _drop_floor(p.fixtures, config.drop_gap)
+    poses = _stacked_drops(p.objects, p.rng, floor, config.drop_gap, p.fixtures)
     p.qpos = p.world.qpos_from_poses(poses)
     p.qvel = np.zeros(p.world.model.nv)
     p.elapsed, p.redrops = 0.0, 0
@@ -271,9 +286,11 @@ def _after_chunk(p: _Pending, qpos: np.ndarray, qvel: np.ndarray, config: SceneC
             return
         poses = world.poses_from_qpos(qpos)
         stay = [i for i in range(len(p.objects)) if not off[i]]
-        z = _top_z([p.objects[i] for i in stay], poses[stay]) if stay else frames.TABLE_Z
+        z = _drop_floor(p.fixtures, 0.0)
+        if stay:
+            z = max(z, _top_z([p.objects[i] for i in stay], poses[stay]))
         for i in np.flatnonzero(off):
-            poses[i], height = _drop_pose(p.objects[i], p.rng, z + config.drop_gap)
+            poses[i], height = _drop_pose(p.objects[i], p.rng, z + config.drop_gap, p.fixtures)
             z += height + config.drop_gap
             adr_v = world.object_qvel_adr[i]
             p.qvel[adr_v : adr_v + 6] = 0.0

@@ -135,3 +135,17 @@ def test_mjx_backend_settles_scenes():
         assert _max_penetration(scene) < 0.002
         z = scene.world_from_obj[:, 2, 3]
         assert np.all(z > frames.TABLE_Z - 0.002)
+
+
+def test_drops_avoid_coasters():
+    from gpp.sim.world import sample_coasters
+
+    rng = np.random.default_rng(0)
+    coasters = sample_coasters(rng, 2)
+    obj = primitive_pool()[3]
+    for _ in range(50):
+        pose, _ = S._drop_pose(obj, rng, 0.0, coasters)
+        centre = (obj.mesh.vertices @ pose[:3, :3].T + pose[:3, 3])[:, :2]
+        centre = (centre.min(axis=0) + centre.max(axis=0)) / 2
+        for c in coasters:
+            assert np.hypot(centre[0] - c.pos[0], centre[1] - c.pos[1]) > c.size[0]
