@@ -396,6 +396,7 @@ def run_episodes(
     config: EpisodeConfig | None = None,
     options: RunOptions = RunOptions(),
     on_episode: EpisodeCallback | None = None,
+    only: Sequence[int] | None = None,
     **overrides: Any,
 ) -> list[dict[str, Any]]:
     """Run episodes 0..episodes-1 of one configuration, skipping those already in `results_path`.
@@ -403,8 +404,9 @@ def run_episodes(
     task, split, cost, perception: the configuration (the signature eval/reproduce.py calls); `config`
     replaces them all, `overrides` set other EpisodeConfig fields (e.g. grasps_per_iteration=50).
     Step and episode records are appended to the JSONL file as they finish; on_episode(record) is called
-    after each episode record is written. Returns the episode records of this configuration (all finished
-    ones in the file, in episode order).
+    after each episode record is written (an exception raised there stops the run, as a kill would).
+    only: run just these episode indices (each < episodes). Returns the episode records of this
+    configuration (all finished ones in the file, in episode order).
     """
     if config is None:
         config = EpisodeConfig(task=task, split=split, cost=cost, perception=perception, **overrides)
@@ -414,7 +416,10 @@ def run_episodes(
         raise GppError(f"episodes must be >= 0, got {episodes}")
     log = ResultsLog(results_path)
     key = config.results_config(seed)
-    todo = [e for e in range(episodes) if not log.is_done(key, e)]
+    wanted = range(episodes) if only is None else sorted(set(int(e) for e in only))
+    if only is not None and any(not 0 <= e < episodes for e in wanted):
+        raise GppError(f"episode indices {list(wanted)} must lie in [0, {episodes})")
+    todo = [e for e in wanted if not log.is_done(key, e)]
     runner = _Runner(config, seed, options, log, on_episode) if todo else None
     progress = _Progress(options.show_progress, episodes, len(log.episodes(key)), config)
     try:

@@ -1,0 +1,143 @@
+"""Run simulated pick-and-place episodes (the paper's main experiment) and print the summary table.
+
+Example: gpp eval --task canonical --cost sp --split test1 --episodes 200 --seed 0 --out runs/canonical
+Results go to OUT/results/<task>_<split>_<cost>_<perception>.jsonl (one JSON line per step and episode,
+resumable: rerun the same command to continue), the summary to OUT/summary.md, .csv and .png.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from gpp.errors import GppError
+
+
+@dataclasses.dataclass(frozen=True)
+class Args:
+    out: Path
+    """Output folder (created; results/ inside it is resumed)."""
+    task: str = "canonical"
+    """Task: canonical, packing, bottles or blocks."""
+    cost: str = "step"
+    """Regrasp cost(s), comma-separated: none, step, gq, mc, mc+gq, cu, sp."""
+    perception: str = "gt"
+    """Perception mode(s), comma-separated: gt, gt-seg, full, gt-seg-no-comp."""
+    split: str = "test1"
+    """Object split (train, test1, test2); bottles and blocks use their own task sets."""
+    objects: Path | None = None
+    """Folder of OBJ/STL/PLY meshes to draw objects from instead of a split."""
+    episodes: int = 200
+    """Episodes per configuration (episodes already in the results are skipped)."""
+    seed: int = 0
+    """Run seed: episode i is seeded from (seed, i)."""
+    batch: int = 4
+    """Episodes stepped in lockstep."""
+    workers: int | None = None
+    """Regrasp-planner threads (default: min(batch, CPU cores))."""
+    png: bool = False
+    """Write a picture of each cycle's regrasp plan to OUT/png/<config>/."""
+    iterations: int | None = None
+    """Algorithm 1 iterations (default: the task's reference value, 20 or 30)."""
+    grasps: int | None = None
+    """Grasps sampled per iteration (default: 500 or 100)."""
+    places: int | None = None
+    """Temporary places sampled per iteration (default: 3 or 1)."""
+    cycles: int | None = None
+    """Perception-action cycles per episode (default: the task's budget)."""
+    no_motion: bool = False
+    """Skip OMPL motion planning of the plans' segments."""
+    execution: str = "plan"
+    """plan: execute every pick-and-place of a plan before re-sensing; first: only the first (MPC)."""
+    backend: str = "auto"
+    """Physics backend: auto (mjx on GPU, C MuJoCo on CPU), mjx or mujoco."""
+
+
+def _names(text: str, what: str) -> list[str]:
+    names = [part.strip() for part in str(text).split(",") if part.strip()]
+    if not names:
+        raise GppError(f"--{what} needs at least one name")
+    return list(dict.fromkeys(names))
+
+
+def _label(config, many_costs: bool, many_modes: bool) -> str:
+    from gpp.evaluation.paper_tables import COST_LABELS
+
+    parts = []
+    if many_costs or not many_modes:
+        parts.append(COST_LABELS.get(config.cost, config.cost))
+    if many_modes:
+        parts.append(config.perception.replace("_", "-"))
+    return " / ".join(parts)
+
+
+def run(args: Args) -> int:
+    from gpp.evaluation.episodes import EpisodeConfig, RunOptions, load_perception, load_sp, run_episodes
+    from gpp.evaluation.metrics import compare, metric_samples, summarize
+    from gpp.evaluation.report import summary_markdown, write_report
+    from gpp.evaluation.results import ResultsLog
+    from gpp.sim.physics import resolve_backend
+    from gpp.tasks import get_task
+
+    get_task(args.task)  # unknown task -> GppError listing the valid ones
+    resolve_backend(args.backend)
+    if args.episodes < 1:
+        raise GppError(f"--episodes must be >= 1, got {args.episodes}")
+    if args.objects is not None and not Path(args.objects).is_dir():
+        raise GppError(f"--objects {str(args.objects)!r} is not a folder")
+    configs = [
+        EpisodeConfig(
+            task=args.task,
+            cost=cost,
+            perception=mode,
+            split=args.split,
+            objects_dir=None if args.objects is None else str(args.objects),
+            iterations=args.iterations,
+            grasps_per_iteration=args.grasps,
+            temporary_places_per_iteration=args.places,
+            max_cycles=args.cycles,
+            motion_planning=not args.no_motion,
+            execution=args.execution,
+        )
+        for cost in _names(args.cost, "cost")
+        for mode in _names(args.perception, "perception")
+    ]
+    for config in configs:  # missing weights fail before anything runs
+        load_sp(config)
+        load_perception(config)
+    many_costs = len({c.cost for c in configs}) > 1
+    many_modes = len({c.perception for c in configs}) > 1
+    out = Path(args.out)
+    samples, summaries, labels = {}, {}, {}
+    for config in configs:
+        split = "objects" if config.objects_dir is not None else config.split
+        name = f"{config.task}_{split}_{config.cost}_{config.perception}".replace("+", "-")
+        path = out / "results" / f"{name}.jsonl"
+        options = RunOptions(
+            batch=args.batch,
+            workers=args.workers,
+            png_dir=str(out / "png" / name) if args.png else None,
+            physics_backend=args.backend,
+            show_progress=True,
+        )
+        run_episodes(
+            episodes=args.episodes, seed=args.seed, results_path=path, config=config, options=options
+        )
+        log = ResultsLog(path)
+        key = config.results_config(args.seed)
+        episodes = [e for e in log.episodes(key) if e["episode"] < args.episodes]
+        done = {e["episode"] for e in episodes}
+        steps = [s for s in log.steps(key) if s["episode"] in done]
+        label = _label(config, many_costs, many_modes)
+        labels[label] = config
+        samples[label] = metric_samples(episodes, steps)
+        summaries[label] = summarize(samples[label])
+    baselines = [k for k, c in labels.items() if c.cost in ("none", "step", "gq")]
+    treatments = [k for k, c in labels.items() if c.cost in ("mc", "mc+gq", "cu", "sp")]
+    pairs = [(t, b) for t in treatments for b in baselines if labels[t].perception == labels[b].perception]
+    comparisons = compare(samples, pairs)
+    title = f"{args.task}, {args.objects or args.split}, {args.episodes} episodes, seed {args.seed}"
+    files = write_report(out, summaries, name="summary", title=title, comparisons=comparisons)
+    print(summary_markdown(summaries))
+    print("wrote " + ", ".join(str(p) for p in files.values()))
+    return 0

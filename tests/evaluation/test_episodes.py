@@ -1,0 +1,191 @@
+"""Episodes: config and seeds, release poses, one tiny canonical episode end to end, resumption, the CLI.
+
+Every run uses ground-truth perception, the step cost, tiny sample counts and no motion planning, so that
+compile time dominates; the other tasks' end-to-end episodes are in test_episodes_tasks.py (slow).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gpp import frames
+from gpp.errors import GppError
+from gpp.evaluation import episodes as ep
+from gpp.evaluation.results import ResultsLog
+
+TINY = dict(iterations=2, grasps_per_iteration=50, temporary_places_per_iteration=1, motion_planning=False)
+TINIER = dict(iterations=1, grasps_per_iteration=30, temporary_places_per_iteration=0, motion_planning=False)
+# Fields that must be equal between two runs of the same seeded episode (times and attempt ids differ).
+DETERMINISTIC_STEP = (
+    "plan_found",
+    "plan_length",
+    "place_executed",
+    "grasp_success",
+    "grasp_antipodal",
+    "temp_place_stable_geometric",
+    "temp_place_stable_physics",
+    "cost",
+    "planned_object_gt",
+    "grasped_objects",
+    "n_goals",
+    "n_objects_perceived",
+)
+DETERMINISTIC_EPISODE = (
+    "n_placed",
+    "task_success",
+    "episode_seed",
+    "objects",
+    "position_error_m",
+    "n_cycles",
+)
+
+
+def _strip(records, fields):
+    return [(r["episode"], r.get("step"), [r.get(f) for f in fields]) for r in records]
+
+
+# ------------------------------------------------------------------------------------------------ units
+
+
+def test_perception_modes_accept_hyphens_and_reject_unknown_names():
+    assert ep.perception_mode("gt-seg") == "gt_seg"
+    assert ep.perception_mode("GT_SEG_NO_COMP") == "gt_seg_no_comp"
+    with pytest.raises(GppError, match="gt-seg-no-comp"):
+        ep.perception_mode("oracle")
+
+
+def test_config_validates_names_and_canonicalises_them():
+    config = ep.EpisodeConfig(task="packing", cost="MC+GQ", perception="gt-seg")
+    assert (config.cost, config.perception) == ("mc+gq", "gt_seg")
+    with pytest.raises(GppError, match="valid tasks"):
+        ep.EpisodeConfig(task="stacking")
+    with pytest.raises(GppError, match="valid costs"):
+        ep.EpisodeConfig(cost="fancy")
+    with pytest.raises(GppError, match="execution"):
+        ep.EpisodeConfig(execution="all")
+
+
+def test_planner_config_takes_task_reference_values_unless_overridden():
+    assert ep.EpisodeConfig(task="bottles").planner_config().grasps_per_iteration == 100
+    assert ep.EpisodeConfig(task="packing").planner_config().temporary_places_per_iteration == 3
+    small = ep.EpisodeConfig(task="packing", temporary_places_per_iteration=0, iterations=2)
+    planner = small.planner_config()
+    assert (planner.temporary_places_per_iteration, planner.iterations) == (0, 2)
+    assert ep.EpisodeConfig(task="packing").cycles() == 6
+
+
+def test_results_config_names_the_configuration_and_seed():
+    config = ep.EpisodeConfig(objects_dir="/data/meshes")
+    key = config.results_config(3)
+    assert key["split"] == "objects:/data/meshes" and key["seed"] == 3 and "objects_dir" not in key
+    json.dumps(key)  # JSON-ready
+
+
+def test_episode_seeds_depend_on_seed_and_index_only():
+    seeds = [ep.episode_seed(0, i) for i in range(50)]
+    assert len(set(seeds)) == 50
+    assert ep.episode_seed(0, 7) == seeds[7]
+    assert ep.episode_seed(1, 7) != seeds[7]
+
+
+def test_missing_weights_name_the_missing_file():
+    with pytest.raises(GppError, match=r"sp_grasp.*config\.json is missing"):
+        ep.load_sp(ep.EpisodeConfig(cost="sp"))
+    assert ep.load_sp(ep.EpisodeConfig(cost="mc")) is None
+    assert ep.load_perception(ep.EpisodeConfig(perception="gt")) == (None, None)
+
+
+def test_canonical_goal_needs_no_packing_box_in_the_collision_model():
+    assert ep.task_collision_config("packing").packing_box
+    assert not ep.task_collision_config("canonical").packing_box
+
+
+def test_release_pose_is_lifted_out_of_the_table_and_kept_when_clear():
+    from gpp.objects.generators import generate
+    from gpp.sim.world import WorldConfig, build_world
+
+    obj = generate("box", 1001)
+    world = build_world([obj], (), WorldConfig())
+    qpos = world.qpos_from_poses(np.eye(4)[None])
+    sunk = np.eye(4)
+    sunk[:3, 3] = [0.4, 0.0, frames.TABLE_Z - 0.02]  # the bottom 2 cm inside the table
+    lifted = ep._lift_clear(world, qpos, 0, sunk)
+    assert frames.TABLE_Z - 0.0015 <= lifted[2, 3] <= frames.TABLE_Z + 0.004
+    assert np.allclose(lifted[:2, 3], sunk[:2, 3]) and np.allclose(lifted[:3, :3], np.eye(3))
+    clear = sunk.copy()
+    clear[2, 3] = frames.TABLE_Z + 0.01
+    assert abs(ep._lift_clear(world, qpos, 0, clear)[2, 3] - (clear[2, 3] + 0.0005)) < 1e-9
+
+
+def test_only_rejects_indices_outside_the_run(tmp_path):
+    with pytest.raises(GppError, match="must lie in"):
+        ep.run_episodes(episodes=2, results_path=tmp_path / "r.jsonl", only=[2])
+
+
+# ----------------------------------------------------------------------------------------- end to end
+
+
+def test_one_canonical_episode_end_to_end(tmp_path):
+    """Seed 0, episode 2 with TINY sizes: a direct plan is found, executed and judged at the goal."""
+    path = tmp_path / "results.jsonl"
+    records = ep.run_episodes(
+        "canonical", "test1", "step", "gt", episodes=3, seed=0, results_path=path, only=[2], **TINY
+    )
+    assert [r["episode"] for r in records] == [2]
+    log = ResultsLog(path)
+    (step,) = log.steps()
+    (episode,) = log.episodes()
+    assert step["plan_found"], step["reason"]
+    assert step["plan_length"] in (2, 4, 6) and step["cost"] == step["plan_length"]  # step cost: w1 m
+    assert 1 <= len(step["grasp_success"]) <= step["plan_length"] // 2
+    assert len(step["grasp_antipodal"]) == len(step["grasp_success"])
+    assert len(step["temp_place_stable_geometric"]) == len(step["temp_place_stable_physics"])
+    # The oracle's goal, the rigid carry and the judge agree: an executed plan puts the object at the goal.
+    assert step["place_executed"] == all(step["grasp_success"])
+    assert episode["n_placed"] == int(step["place_executed"])
+    assert episode["task_success"] == step["place_executed"]
+    if step["place_executed"]:
+        assert episode["position_error_m"] < 0.02 and episode["angle_error_deg"] < 15.0
+        assert episode["object_index"] == step["grasped_objects"][-1]
+    assert episode["n_cycles"] == 1  # canonical: one attempt per episode
+
+
+def test_killed_run_resumes_to_the_uninterrupted_results(tmp_path):
+    whole = tmp_path / "whole.jsonl"
+    ep.run_episodes(episodes=2, seed=5, results_path=whole, **TINIER)
+
+    killed = tmp_path / "killed.jsonl"
+
+    def kill(record):
+        raise KeyboardInterrupt("killed after one episode")
+
+    with pytest.raises(KeyboardInterrupt):
+        ep.run_episodes(episodes=2, seed=5, results_path=killed, on_episode=kill, **TINIER)
+    assert len(ResultsLog(killed).episodes()) == 1
+    seen = []
+    ep.run_episodes(episodes=2, seed=5, results_path=killed, on_episode=seen.append, **TINIER)
+    assert [r["episode"] for r in seen] == [1]  # the finished episode is skipped
+    a, b = ResultsLog(whole), ResultsLog(killed)
+    assert _strip(a.episodes(), DETERMINISTIC_EPISODE) == _strip(b.episodes(), DETERMINISTIC_EPISODE)
+    assert _strip(a.steps(), DETERMINISTIC_STEP) == _strip(b.steps(), DETERMINISTIC_STEP)
+
+
+def test_cli_runs_a_tiny_configuration_and_writes_the_report(tmp_path, capsys):
+    from gpp import cli
+
+    out = tmp_path / "run"
+    argv = ["eval", "--out", str(out), "--episodes", "1", "--cost", "step", "--iterations", "1"]
+    argv += ["--grasps", "30", "--places", "0", "--no-motion", "--batch", "1", "--seed", "5"]
+    assert cli.main(argv) == 0
+    text = capsys.readouterr().out
+    assert "Place execution success" in text or "Regrasp plan found" in text
+    for name in ("summary.md", "summary.csv", "summary.png"):
+        assert (out / name).is_file()
+    (results,) = (out / "results").glob("*.jsonl")
+    assert results.name == "canonical_test1_step_gt.jsonl"
+    assert len(ResultsLog(results).episodes()) == 1
+    assert cli.main(["eval", "--out", str(out), "--perception", "telepathy"]) != 0
+    assert "gt-seg-no-comp" in capsys.readouterr().err
