@@ -275,6 +275,14 @@ class ComponentOptions:
         return cls(packing_box=task == "packing", **overrides)
 
 
+def cost_weights(cost: str | CostPreset, task_weight: float | None = None) -> CostWeights:
+    """The search-side part of a preset: w1, w4 (the preset's unless `task_weight`), and whether it is
+    the "none" cost (first plan found)."""
+    preset = get_preset(cost)
+    task = preset.task if task_weight is None else float(task_weight)
+    return CostWeights(preset.name, step=preset.step, task=task, first_plan=preset.name == "none")
+
+
 def default_components(
     cost: str | CostPreset, options: ComponentOptions = ComponentOptions(), sp: Any = None
 ) -> Components:
@@ -292,11 +300,6 @@ def default_components(
         score=BatchedScorer(preset, options.cost_config, sp, options.reference_costs),
         feasibility=feasibility,
         plan_motion=RobotMotion(feasibility) if options.motion_planning else None,
-        weights=CostWeights(
-            preset.name,
-            step=preset.step,
-            task=preset.task if options.task_weight is None else options.task_weight,
-            first_plan=preset.name == "none",
-        ),
+        weights=cost_weights(preset, options.task_weight),
         q_start=np.asarray(options.q_start, np.float64),
     )

@@ -1,0 +1,143 @@
+"""Benchmark regrasp planning (Algorithm 1) per object for the seven costs: the planner with the jitted
+batched scorer beside the same planner scoring with the NumPy reference loops, with the ratio.
+
+Reference sample counts: 500 grasps and 3 temporary places per iteration, 20 iterations, M = 50 MC
+samples, the canonical task's goal. Prints a table and writes JSON.
+
+    python eval/bench_planner.py --out bench_planner.json          # CPU, reference sizes
+    python eval/bench_planner.py --quick --out /tmp/bench_planner.json
+    JAX_PLATFORMS=cuda python eval/bench_planner.py --out bench_planner_gpu.json   # on the GPU machine
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import time
+from pathlib import Path
+
+import tyro
+
+
+@dataclasses.dataclass(frozen=True)
+class Args:
+    out: Path = Path("bench_planner.json")
+    """Output JSON file."""
+    objects: int = 3
+    """Objects timed per cost (generated instances, categories cycled)."""
+    categories: tuple[str, ...] = ("mug", "car", "bottle")
+    """Generated categories the objects are drawn from."""
+    iterations: int = 20
+    """Algorithm 1 iterations N (reference 20)."""
+    grasps: int = 500
+    """Grasps per iteration (reference 500)."""
+    places: int = 3
+    """Temporary places per iteration (reference 3)."""
+    samples: int = 50
+    """MC shape samples M (reference 50)."""
+    costs: tuple[str, ...] = ("none", "step", "gq", "mc", "mc+gq", "cu", "sp")
+    """Cost presets to time."""
+    reference: bool = True
+    """Also time the planner with the NumPy reference scorer (--no-reference to skip)."""
+    motion: bool = False
+    """Include motion planning of the final plan (off: regrasp planning time only)."""
+    feasibility: str = "lazy"
+    """Feasibility mode of the planner: lazy or eager."""
+    seed: int = 0
+    quick: bool = False
+    """Small sizes for a smoke run (1 object, 3 iterations, 100 grasps, M = 8)."""
+
+
+def main(args: Args) -> None:
+    import jax
+    import numpy as np
+    from rich.console import Console
+    from rich.table import Table
+
+    import gpp  # noqa: F401  (XLA flags before jax initialises)
+    from gpp.planning.benchmark import benchmark_object, run_benchmark
+    from gpp.planning.regrasp import PlannerConfig
+
+    if args.quick:
+        args = dataclasses.replace(args, objects=1, iterations=3, grasps=100, samples=8)
+    console = Console(width=200)
+    objects = [
+        benchmark_object(args.categories[i % len(args.categories)], 1000 + i, args.seed)
+        for i in range(args.objects)
+    ]
+    config = PlannerConfig(
+        iterations=args.iterations,
+        grasps_per_iteration=args.grasps,
+        temporary_places_per_iteration=args.places,
+        motion_planning=args.motion,
+        feasibility=args.feasibility,
+    )
+    began = time.perf_counter()
+    with console.status("planning") as status:
+        rows = run_benchmark(
+            objects,
+            config,
+            mc_samples=args.samples,
+            costs=list(args.costs),
+            reference=args.reference,
+            motion=args.motion,
+            seed=args.seed,
+            progress=lambda cost: status.update(f"planning with cost {cost!r}"),
+        )
+    table = Table(title=f"regrasp planning per object ({jax.default_backend()}, {args.objects} objects)")
+    for column in (
+        "cost",
+        "found",
+        "steps",
+        "iter",
+        "jitted [s]",
+        "sample",
+        "score",
+        "feas",
+        "host",
+        "NumPy-ref [s]",
+        "ratio",
+        "score ratio",
+        "same plans",
+    ):
+        table.add_column(column, justify="right")
+    for row in rows:
+        jitted = row["jitted"]
+
+        def median(key, rs=jitted):
+            return float(np.median([r[key] for r in rs]))
+
+        table.add_row(
+            row["cost"],
+            f"{sum(r['found'] for r in jitted)}/{len(jitted)}",
+            f"{median('steps'):.0f}",
+            f"{median('iterations'):.0f}",
+            f"{row['median_s']:.2f}",
+            f"{median('sampling_s'):.2f}",
+            f"{median('scoring_s'):.3f}",
+            f"{median('feasibility_s'):.2f}",
+            f"{median('host_s'):.3f}",
+            f"{row['reference_median_s']:.2f}" if "reference" in row else "-",
+            f"{row['ratio']:.1f}x" if "reference" in row else "-",
+            f"{row['scoring_ratio']:.0f}x" if "reference" in row else "-",
+            str(row.get("same_plans", "-")),
+        )
+    console.print(table)
+    record = {
+        "benchmark": "regrasp planning per object",
+        "backend": jax.default_backend(),
+        "devices": [str(d) for d in jax.devices()],
+        "machine": platform.platform(),
+        "processor": platform.processor(),
+        "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()},
+        "wall_s": time.perf_counter() - began,
+        "rows": rows,
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(record, indent=1))
+    console.print(f"-> {args.out}")
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,189 @@
+"""Regrasp-planning time per object for the seven costs, jitted batched scorer vs the NumPy reference
+loops of `gpp.costs.reference` inside the same planner (the logic of eval/bench_planner.py).
+
+The object is a generated instance whose ground-truth cloud (1024 points) stands in for a completed cloud,
+with seeded synthetic per-point uncertainties; it starts in the workspace and goes to the canonical task's
+goal (model-frame identity at gpp.frames.CANONICAL_GOAL_XY on the table).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gpp.costs.mc import MCConfig
+from gpp.costs.presets import preset_names
+from gpp.costs.scoring import DEFAULT_COSTS, CostConfig
+from gpp.costs.sp import SPModels
+from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
+from gpp.planning.components import ComponentOptions, default_components
+from gpp.planning.regrasp import Components, ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
+from gpp.transforms import np_apply, np_pose
+
+SP_WEIGHT = 10.0  # stand-in SP predictors' sharpness
+
+
+def standin_sp() -> SPModels:
+    """Stand-in success predictors (until issue 7's trained networks): sigmoids of simple features of the
+    paper's encodings (grasp: spread of the closing-region points across the fingers; place: mean height)."""
+    return SPModels(
+        lambda w, x: jax.nn.sigmoid(w * jnp.mean(x[..., 1] ** 2, axis=-1) * 100.0),
+        SP_WEIGHT,
+        lambda w, x: jax.nn.sigmoid(-w * jnp.mean(x[..., 2], axis=-1)),
+        SP_WEIGHT,
+    )
+
+
+def np_standin_sp(
+    points: np.ndarray, poses: np.ndarray, placements: np.ndarray, half_extents: tuple[float, float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """NumPy loop reference of `standin_sp` (grasp and place probabilities)."""
+    half = np.asarray(half_extents)
+    grasp = []
+    for pose in poses:
+        local = (points - pose[:3, 3]) @ pose[:3, :3]
+        inside = local[np.all(np.abs(local) <= half, axis=1)]
+        rows = inside[np.arange(128) % max(len(inside), 1)] if len(inside) else np.zeros((128, 3))
+        grasp.append(1.0 / (1.0 + np.exp(-SP_WEIGHT * np.mean(rows[:, 1] ** 2) * 100.0)))
+    place = []
+    for pose in placements:
+        placed = points @ pose[:3, :3].T + pose[:3, 3]
+        bottom = [
+            0.5 * (placed[:, 0].min() + placed[:, 0].max()),
+            0.5 * (placed[:, 1].min() + placed[:, 1].max()),
+            placed[:, 2].min(),
+        ]
+        place.append(1.0 / (1.0 + np.exp(SP_WEIGHT * np.mean(placed[:, 2] - bottom[2]))))
+    return np.array(grasp), np.array(place)
+
+
+def benchmark_object(category: str, index: int, seed: int, n_points: int = 1024) -> ObjectToPlan:
+    """A generated object's ground-truth cloud as a completed cloud with synthetic uncertainties, resting
+    upright in the workspace with a seeded yaw."""
+    from gpp.objects.generators import generate
+    from gpp.sensor.ground_truth import ground_truth_cloud
+
+    obj = generate(category, index, seed)
+    points, normals = ground_truth_cloud(obj)
+    rng = np.random.default_rng([seed, index])
+    keep = rng.choice(len(points), n_points, replace=len(points) < n_points)
+    yaw = rng.uniform(0.0, 2.0 * np.pi)
+    c, s = np.cos(yaw), np.sin(yaw)
+    start = np_pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), np.array([0.39, 0.0, TABLE_Z]))
+    completion = rng.beta(5.0, 1.5, n_points)  # mostly confident, a tail of doubtful points
+    segmentation = np.clip(rng.beta(8.0, 1.2, n_points), 0.5, 1.0)
+    return ObjectToPlan(
+        np_apply(start, points[keep].astype(np.float64)),
+        normals[keep].astype(np.float64) @ start[:3, :3].T,
+        completion,
+        segmentation,
+        world_from_obj=start,
+    )
+
+
+def canonical_goal() -> np.ndarray:
+    """(4, 4) the canonical task's goal: model-frame identity resting on the table at CANONICAL_GOAL_XY."""
+    return np_pose(np.eye(3), np.array([*CANONICAL_GOAL_XY, TABLE_Z]))
+
+
+class _ReferenceSP:
+    """Reference scorer for "sp": the NumPy loop of the stand-in predictors, -0.5 log p per occurrence."""
+
+    def __init__(self, cost_config: CostConfig) -> None:
+        self.config = cost_config
+
+    def __call__(self, key: Any, cloud: Any, obj_from_hand: np.ndarray, world_from_obj: np.ndarray):
+        g, p = np_standin_sp(
+            cloud.points.astype(np.float64),
+            obj_from_hand,
+            world_from_obj,
+            self.config.antipodal.half_extents,
+        )
+        floor = self.config.probability_floor
+        return -0.5 * np.log(np.clip(g, floor, 1.0)), -0.5 * np.log(np.clip(p, floor, 1.0))
+
+
+def components_for(cost: str, reference: bool, mc_samples: int, motion: bool) -> Components:
+    """Real components for one cost; `reference` scores with the NumPy loops."""
+    cost_config = dataclasses.replace(DEFAULT_COSTS, mc=MCConfig(n_samples=mc_samples))
+    options = ComponentOptions(cost_config=cost_config, reference_costs=reference, motion_planning=motion)
+    components = default_components(cost, options, sp=standin_sp() if cost == "sp" else None)
+    if reference and cost == "sp":
+        components = dataclasses.replace(components, score=_ReferenceSP(cost_config))
+    return components
+
+
+def _row(plan: RegraspPlan) -> dict[str, Any]:
+    d = plan.diagnostics
+    return {
+        "found": plan.found,
+        "steps": plan.n_steps,
+        "plan_cost": float(plan.cost) if plan.found else None,
+        "iterations": d.iterations[0] if d.iterations else 0,
+        "time_s": d.total_time_s,
+        "sampling_s": d.sampling_time_s,
+        "scoring_s": d.scoring_time_s,
+        "feasibility_s": d.feasibility_time_s,
+        "host_s": d.host_time_s,
+        "motion_s": d.motion_time_s,
+        "entries_checked": d.entries_checked,
+    }
+
+
+def run_benchmark(
+    objects: list[ObjectToPlan],
+    config: PlannerConfig,
+    mc_samples: int = 50,
+    costs: list[str] | None = None,
+    reference: bool = True,
+    motion: bool = False,
+    seed: int = 0,
+    progress: Callable[[str], None] | None = None,
+) -> list[dict[str, Any]]:
+    """For each cost: plan every object with the jitted scorer (after one warm-up plan that compiles) and,
+    if `reference`, with the NumPy reference scorer on the same seeds. One row per cost with per-object
+    results, medians and the reference/jitted time ratio."""
+    goal = canonical_goal()
+    rows = []
+    for cost in costs or preset_names():
+        if progress is not None:
+            progress(cost)
+        fast = components_for(cost, False, mc_samples, motion)
+        start = time.perf_counter()
+        plan_regrasp([objects[0]], [(goal, 0.0, 0)], np.zeros((0, 3)), fast, config, key=seed + 10_000)
+        compile_s = time.perf_counter() - start
+        jitted = [
+            _row(plan_regrasp([o], [(goal, 0.0, 0)], np.zeros((0, 3)), fast, config, key=seed + i))
+            for i, o in enumerate(objects)
+        ]
+        row: dict[str, Any] = {
+            "cost": cost,
+            "first_call_s": compile_s,
+            "jitted": jitted,
+            "median_s": float(np.median([r["time_s"] for r in jitted])),
+        }
+        if reference:
+            slow = components_for(cost, True, mc_samples, motion)
+            ref = [
+                _row(plan_regrasp([o], [(goal, 0.0, 0)], np.zeros((0, 3)), slow, config, key=seed + i))
+                for i, o in enumerate(objects)
+            ]
+            row["reference"] = ref
+            row["reference_median_s"] = float(np.median([r["time_s"] for r in ref]))
+            row["reference_scoring_s"] = float(np.median([r["scoring_s"] for r in ref]))
+            row["ratio"] = row["reference_median_s"] / max(row["median_s"], 1e-12)
+            row["scoring_ratio"] = row["reference_scoring_s"] / max(
+                float(np.median([r["scoring_s"] for r in jitted])), 1e-12
+            )
+            row["same_plans"] = all(
+                a["found"] == b["found"] and (not a["found"] or abs(a["plan_cost"] - b["plan_cost"]) < 1e-3)
+                for a, b in zip(jitted, ref, strict=True)
+            )
+        rows.append(row)
+    return rows
