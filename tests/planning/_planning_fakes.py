@@ -138,3 +138,32 @@ def key_data(key) -> np.ndarray:
 
 def straight_motion(q_from, q_to, obstacles, held) -> MotionResult:
     return MotionResult(True, np.stack([q_from, q_to]))
+
+
+def make_preset_components(preset_name: str, grasp_probs: dict, place_probs: dict, motion=None) -> Components:
+    """Fake world scored like the real presets: per estimator e of the preset, a probability function of
+    the grasp angle theta (grasp_probs[e]) or of the placement's rotation (place_probs[e]); the per-use cost
+    is sum_e -0.5 * factor * log(p_e), as `gpp.costs.scoring` computes it."""
+    from gpp.costs.presets import get_preset
+    from gpp.planning.components import cost_weights
+
+    preset = get_preset(preset_name)
+    base = make_components(preset.name, motion=motion)
+
+    def score(key, cloud, obj_from_hand, world_from_obj):
+        theta = np.arctan2(obj_from_hand[:, 1, 2], obj_from_hand[:, 2, 2])
+        grasp = np.zeros(len(obj_from_hand))
+        for estimator in preset.grasp:
+            grasp += -0.5 * preset.grasp_factor * np.log(np.clip(grasp_probs[estimator](theta), 1e-6, 1.0))
+        place = np.zeros(len(world_from_obj))
+        for estimator in preset.place:
+            place += (
+                -0.5
+                * preset.place_factor
+                * np.log(np.clip(place_probs[estimator](world_from_obj), 1e-6, 1.0))
+            )
+        return grasp, place
+
+    import dataclasses
+
+    return dataclasses.replace(base, score=score, weights=cost_weights(preset))

@@ -9,6 +9,7 @@ import pytest
 from _planning_fakes import (
     box_object,
     make_components,
+    make_preset_components,
     on_side_at,
     straight_motion,
     upright_at,
@@ -183,3 +184,34 @@ def test_lazy_feasibility_gives_the_plans_of_the_eager_graph(cost):
             if cost == "none":  # the first plan in search order is the same plan
                 assert [s.grasp_index for s in lazy.steps] == [s.grasp_index for s in eager.steps]
                 assert [s.column_index for s in lazy.steps] == [s.column_index for s in eager.steps]
+
+
+def test_each_cost_preset_picks_the_plan_its_estimates_favour():
+    # Goal on a side face: direct plans must use theta in [30, 60] deg. Estimators disagree about those:
+    # GQ and SP call them poor, MC and CU call them good; CU also distrusts every temporary place.
+    direct = lambda theta: (np.cos(theta) > 0.4) & (np.sin(theta) > 0.4)  # noqa: E731
+    grasp_probs = {
+        "gq": lambda t: np.where(direct(t), 0.05, 0.95),
+        "sp": lambda t: np.where(direct(t), 0.05, 0.95),
+        "mc": lambda t: np.where(direct(t), 0.99, 0.9),
+        "cu": lambda t: np.where(direct(t), 0.99, 0.9),
+    }
+    place_probs = {
+        "mc": lambda poses: np.full(len(poses), 0.95),
+        "cu": lambda poses: np.full(len(poses), 0.01),
+        "sp": lambda poses: np.full(len(poses), 0.95),
+    }
+    goal = (on_side_at(*CANONICAL_GOAL_XY), 0.0, 0)
+    config = PlannerConfig(iterations=6, grasps_per_iteration=60, temporary_places_per_iteration=3)
+    steps = {}
+    for name in ("none", "step", "gq", "mc", "mc+gq", "cu", "sp"):
+        components = make_preset_components(name, grasp_probs, place_probs)
+        plan = plan_regrasp([box_object()], [goal], np.zeros((0, 3)), components, config, key=1)
+        assert plan.found, name
+        steps[name] = plan.n_steps
+        if name == "none":
+            assert plan.diagnostics.iterations == (1,)
+    assert steps["step"] == 2  # shortest
+    assert steps["mc"] == 2 and steps["cu"] == 2  # direct grasps look good to them (CU: places look bad)
+    assert steps["gq"] > 2 and steps["sp"] > 2  # they regrasp to avoid the poor direct grasps
+    assert steps["mc+gq"] > 2  # the GQ term dominates the sum
