@@ -50,11 +50,16 @@ def _dh(theta: jnp.ndarray, d: float, a: float, alpha: float) -> jnp.ndarray:
     )
 
 
+def _mm(a: jnp.ndarray, b: jnp.ndarray) -> jnp.ndarray:
+    """(4,4) @ (4,4) as a broadcast sum: under vmap on CPU this is ~3x faster than batched dot ops."""
+    return jnp.sum(a[:, :, None] * b[None, :, :], axis=1)
+
+
 def link_frames_single(q: jnp.ndarray) -> jnp.ndarray:
     """(6,) joint angles [rad] -> (7, 4, 4) world_from_frame_i for DH frames 0..6 (6 = flange)."""
     frames = [jnp.eye(4, dtype=q.dtype)]
     for i in range(6):
-        frames.append(frames[-1] @ _dh(q[i], UR5_D[i], UR5_A[i], UR5_ALPHA[i]))
+        frames.append(_mm(frames[-1], _dh(q[i], UR5_D[i], UR5_A[i], UR5_ALPHA[i])))
     return jnp.stack(frames)
 
 
@@ -128,8 +133,8 @@ def ik_single(world_from_flange: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]
             t01 = _dh(q1, d1, 0.0, UR5_ALPHA[0])
             t45 = _dh(q5, d5, 0.0, UR5_ALPHA[4])
             t56 = _dh(q6, d6, 0.0, UR5_ALPHA[5])
-            t14 = _inv(t01) @ t @ _inv(t45 @ t56)
-            p13 = t14[:3, :3] @ jnp.array([0.0, -d4, 0.0], dtype) + t14[:3, 3]
+            t14 = _mm(_mm(_inv(t01), t), _inv(_mm(t45, t56)))
+            p13 = -d4 * t14[:3, 1] + t14[:3, 3]
             n13 = jnp.sum(p13[:2] ** 2)
             cos3 = (n13 - a2 * a2 - a3 * a3) / (2.0 * a2 * a3)
             ok3 = jnp.abs(cos3) <= 1.0 + eps
@@ -142,7 +147,7 @@ def ik_single(world_from_flange: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]
                 )
                 t12 = _dh(q2, 0.0, a2, UR5_ALPHA[1])
                 t23 = _dh(q3, 0.0, a3, UR5_ALPHA[2])
-                t34 = _inv(t12 @ t23) @ t14
+                t34 = _mm(_inv(_mm(t12, t23)), t14)
                 q4 = jnp.arctan2(t34[1, 0], t34[0, 0])
                 return jnp.stack([q1, q2, q3, q4, q5, q6])
 
@@ -166,7 +171,7 @@ def ik_single(world_from_flange: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]
 
 def _inv(a_from_b: jnp.ndarray) -> jnp.ndarray:
     r, p = a_from_b[:3, :3], a_from_b[:3, 3]
-    top = jnp.concatenate([r.T, (-r.T @ p)[:, None]], axis=1)
+    top = jnp.concatenate([r.T, -jnp.sum(r * p[:, None], axis=0)[:, None]], axis=1)
     return jnp.concatenate([top, jnp.array([[0.0, 0.0, 0.0, 1.0]], dtype=a_from_b.dtype)], axis=0)
 
 
