@@ -1,0 +1,312 @@
+"""Success-prediction (SP) networks of the paper (Section V-B-4): P(grasp antipodal), P(place stable).
+
+Both are a PCN encoder -> FC 1024 -> FC 1024 -> one logit -> sigmoid(logit / T), trained with BCE on labels
+of the ground-truth judges (gpp.perception.success_data). Inputs: a grasp is the completed cloud's points in
+the hand's closing region, hand frame, resampled to 128; a place is the completed cloud at the placement
+with its bottom centre at the origin. Inference is a pure function of the split state, vmapped over a batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import nnx, serialization, struct
+
+from gpp.errors import GppError, unknown_name
+from gpp.geometry.antipodal import _inside, hand_columns
+from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
+from gpp.perception.checkpoint import WEIGHTS_DIR, _config_from_json, _config_to_json, _flatten
+from gpp.perception.pointnet import PCNEncoder, SharedMLP
+
+KINDS = ("grasp", "place")
+WEIGHT_DIRS = {"grasp": "sp_grasp", "place": "sp_place"}  # assets/weights/<dir>/<task or default>/
+GRASP_POINTS = 128  # DESIGN.md "SP networks"
+PLACE_POINTS = 1024  # DESIGN.md "SP networks"
+# A grasp whose closing region holds fewer distinct completed points than this gets probability 0: the
+# network would be guessing from a handful of points, and the antipodal test needs contacts on both sides.
+MIN_GRASP_POINTS = 8
+FORMAT_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class SuccessConfig:
+    """Architecture and calibration of one SP network (stored in config.json)."""
+
+    kind: str = "grasp"  # "grasp" or "place"
+    num_points: int = GRASP_POINTS  # 128 grasp, 1024 place (DESIGN.md)
+    encoder_widths1: tuple[int, int] = (128, 256)  # PCN encoder, reference code
+    encoder_widths2: tuple[int, int] = (512, 1024)  # reference code
+    head_widths: tuple[int, ...] = (1024, 1024)  # FC 1024 -> 1024 -> logit (DESIGN.md)
+    input_unit: float = 0.05  # m per network input unit: hand-frame coordinates are within +-0.0425 m
+    min_points: int = 0  # fewer distinct input points -> probability 0 (grasp: MIN_GRASP_POINTS)
+    temperature: float = 1.0  # P = sigmoid(logit / T), fitted on held-out data (calibration)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise unknown_name("SP network kind", self.kind, KINDS)
+        if self.num_points < 1 or self.temperature <= 0 or self.input_unit <= 0:
+            raise GppError("num_points must be >= 1, temperature and input_unit > 0")
+
+    @classmethod
+    def for_kind(cls, kind: str, **overrides: Any) -> SuccessConfig:
+        """The DESIGN.md configuration of a kind ("grasp": 128 hand-frame points; "place": 1024 points)."""
+        if kind not in KINDS:
+            raise unknown_name("SP network kind", kind, KINDS)
+        defaults: dict[str, Any] = (
+            {"num_points": GRASP_POINTS, "input_unit": 0.05, "min_points": MIN_GRASP_POINTS}
+            if kind == "grasp"
+            else {"num_points": PLACE_POINTS, "input_unit": 0.1, "min_points": 0}
+        )
+        return cls(kind=kind, **{**defaults, **overrides})
+
+
+class SuccessNet(nnx.Module):
+    """One cloud (N, 3) in the network frame [m] -> one success logit ()."""
+
+    def __init__(self, config: SuccessConfig, *, rngs: nnx.Rngs):
+        self.unit = config.input_unit
+        self.encoder = PCNEncoder(3, config.encoder_widths1, config.encoder_widths2, rngs=rngs)
+        self.head = SharedMLP(
+            (config.encoder_widths2[-1], *config.head_widths, 1), rngs=rngs, last_linear=True
+        )
+
+    def __call__(self, points: jax.Array) -> jax.Array:
+        return self.head(self.encoder(points / self.unit))[0]
+
+
+@struct.dataclass
+class SuccessParams:
+    """A split SP network: array state (pytree) plus its static graph and config."""
+
+    state: nnx.State
+    graphdef: nnx.GraphDef = struct.field(pytree_node=False)
+    config: SuccessConfig = struct.field(pytree_node=False)
+
+
+def init_success(config: SuccessConfig, seed: int = 0) -> SuccessParams:
+    """Fresh network parameters for config."""
+    graphdef, state = nnx.split(SuccessNet(config, rngs=nnx.Rngs(seed)))
+    return SuccessParams(state=state, graphdef=graphdef, config=config)
+
+
+# ------------------------------------------------------------------------------------------- encodings
+
+
+def grasp_encoding(
+    points: jax.Array,
+    mask: jax.Array,
+    world_from_hand: jax.Array,
+    gripper: GripperConfig = DEFAULT_GRIPPER,
+    num_points: int = GRASP_POINTS,
+) -> tuple[jax.Array, jax.Array]:
+    """Input of the grasp network for one grasp: (num_points, 3) hand-frame points [m] and their count.
+
+    points: (N, 3) completed cloud, world frame [m]; mask: (N,) bool valid rows; world_from_hand: (4, 4).
+    The k-th row is the inside point of rank floor(k * count / num_points) in index order: all inside points
+    when count <= num_points (each repeated, which a max-pool encoder ignores), an even subset otherwise.
+    Zeros when the closing region is empty. count: () int32 number of inside points.
+    """
+    cols = hand_columns(world_from_hand, points)
+    inside = mask & _inside(cols, gripper.closing_half_extents)
+    count = jnp.sum(inside.astype(jnp.int32))
+    order = jnp.nonzero(inside, size=points.shape[0], fill_value=0)[0]
+    rank = (jnp.arange(num_points) * jnp.maximum(count, 1)) // num_points
+    rows = order[rank]
+    hand = jnp.stack([c[rows] for c in cols], axis=-1)
+    return jnp.where(count > 0, hand, 0.0), count
+
+
+def place_encoding(points: jax.Array, mask: jax.Array, placed_from_cloud: jax.Array) -> jax.Array:
+    """Input of the place network: (N, 3) cloud at the placement, bottom centre at the origin [m].
+
+    points: (N, 3) completed cloud [m] (any frame placed_from_cloud maps from); mask: (N,) bool. The bottom
+    centre is (x, y of the bounding-box centre, lowest z) of the placed valid points; padding rows repeat
+    the first valid point (max pooling ignores them). Same convention as gpp.costs.sp.place_input.
+    """
+    placed = points @ placed_from_cloud[:3, :3].T + placed_from_cloud[:3, 3]
+    big = 1e3
+    lo = jnp.min(jnp.where(mask[:, None], placed, big), axis=0)
+    hi = jnp.max(jnp.where(mask[:, None], placed, -big), axis=0)
+    origin = jnp.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2]])
+    first = placed[jnp.argmax(mask)]
+    return jnp.where(mask[:, None], placed, first) - origin
+
+
+def distinct_rows(points: jax.Array) -> jax.Array:
+    """Number () int32 of distinct rows of (N, 3): the support size of a resampled grasp input (inputs
+    repeat points, so the count survives the encoding and the predictor can apply MIN_GRASP_POINTS)."""
+    same = jnp.all(points[:, None, :] == points[None, :, :], axis=-1)
+    earlier = jnp.tril(same, k=-1)
+    return jnp.sum(~jnp.any(earlier, axis=1)).astype(jnp.int32)
+
+
+# ------------------------------------------------------------------------------------------- inference
+
+
+def success_logit(params: SuccessParams, points: jax.Array) -> jax.Array:
+    """Raw logit () of one input (N, 3) in the network frame [m] (before temperature and gating)."""
+    return nnx.merge(params.graphdef, params.state)(points)
+
+
+def success_probability(params: SuccessParams, points: jax.Array) -> jax.Array:
+    """Calibrated P(success) () of one input (N, 3): sigmoid(logit / T), 0 when it has fewer than
+    config.min_points distinct points."""
+    p = jax.nn.sigmoid(success_logit(params, points) / params.config.temperature)
+    if params.config.min_points > 0:
+        p = jnp.where(distinct_rows(points) >= params.config.min_points, p, 0.0)
+    return p
+
+
+def predict(params: SuccessParams, inputs: jax.Array) -> jax.Array:
+    """Batched inference, the SP cost slot's predictor: (B, N, 3) inputs -> (B,) probabilities."""
+    return jax.vmap(success_probability, in_axes=(None, 0))(params, inputs)
+
+
+def predict_logits(params: SuccessParams, inputs: jax.Array) -> jax.Array:
+    """(B, N, 3) -> (B,) raw logits (calibration and evaluation)."""
+    return jax.vmap(success_logit, in_axes=(None, 0))(params, inputs)
+
+
+_predict_jit = jax.jit(predict)
+_logits_jit = jax.jit(predict_logits)
+
+
+def batched(fn: Callable, params: SuccessParams, inputs: np.ndarray, batch_size: int = 256) -> np.ndarray:
+    """Host: apply a jitted (params, (B, N, 3)) -> (B,) in fixed-size chunks (one compilation)."""
+    inputs = np.asarray(inputs, np.float32)
+    out = []
+    for start in range(0, len(inputs), batch_size):
+        chunk = inputs[start : start + batch_size]
+        pad = batch_size - len(chunk)
+        if pad:
+            chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
+        out.append(np.asarray(fn(params, jnp.asarray(chunk)))[: batch_size - pad])
+    return np.concatenate(out) if out else np.zeros(0, np.float32)
+
+
+# ------------------------------------------------------------------------------------------ checkpoints
+
+
+def save_success(path: str | Path, params: SuccessParams, metadata: dict | None = None) -> Path:
+    """Write directory path: params.msgpack (flax msgpack of float32 arrays) and config.json."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    pure = jax.tree.map(lambda x: np.asarray(x, np.float32), nnx.to_pure_dict(params.state))
+    (path / "params.msgpack").write_bytes(serialization.msgpack_serialize(pure))
+    document = {
+        "format_version": FORMAT_VERSION,
+        "kind": WEIGHT_DIRS[params.config.kind],
+        "config": _config_to_json(params.config),
+        "metadata": metadata or {},
+    }
+    (path / "config.json").write_text(json.dumps(document, indent=2) + "\n")
+    return path
+
+
+def read_success_config(path: str | Path) -> tuple[SuccessConfig, dict]:
+    """(config, metadata) of an SP checkpoint directory; GppError naming the file when missing/malformed."""
+    config_file = Path(path) / "config.json"
+    if not config_file.is_file():
+        raise GppError(f"SP network config not found: {config_file}")
+    try:
+        document = json.loads(config_file.read_text())
+        if document["kind"] not in WEIGHT_DIRS.values():
+            raise KeyError(f"kind {document['kind']!r}")
+        config = _config_from_json(SuccessConfig, document["config"], config_file)
+    except (json.JSONDecodeError, KeyError, TypeError) as error:
+        raise GppError(
+            f"malformed SP network config {config_file}: {error!r}; expected format_version, kind "
+            f"({', '.join(WEIGHT_DIRS.values())}), config, metadata"
+        ) from error
+    return config, document.get("metadata", {})
+
+
+def load_success(path: str | Path, expected_kind: str | None = None) -> SuccessParams:
+    """Params of an SP checkpoint directory; every array must match the config's shapes (errors name the
+    file). expected_kind: "grasp" or "place"."""
+    path = Path(path)
+    config, _ = read_success_config(path)
+    if expected_kind is not None and config.kind != expected_kind:
+        raise GppError(f"{path / 'config.json'} holds a {config.kind} SP network, expected {expected_kind}")
+    params_file = path / "params.msgpack"
+    if not params_file.is_file():
+        raise GppError(f"SP network params not found: {params_file}")
+    try:
+        restored = serialization.msgpack_restore(params_file.read_bytes())
+    except Exception as error:  # msgpack raises several unrelated types on corrupt data
+        raise GppError(f"cannot read SP network params {params_file}: {error!r}") from error
+    params = jax.eval_shape(lambda: init_success(config))
+    flat_expected = dict(_flatten(nnx.to_pure_dict(params.state)))
+    flat_restored = dict(_flatten(restored))
+    if set(flat_expected) != set(flat_restored):
+        missing = sorted(set(flat_expected) - set(flat_restored))[:3]
+        extra = sorted(set(flat_restored) - set(flat_expected))[:3]
+        raise GppError(
+            f"{params_file} does not match {path / 'config.json'}: missing arrays {missing}, "
+            f"unexpected arrays {extra}"
+        )
+    for key, leaf in flat_expected.items():
+        if tuple(np.shape(flat_restored[key])) != tuple(leaf.shape):
+            raise GppError(
+                f"{params_file} does not match {path / 'config.json'}: array {key} has shape "
+                f"{np.shape(flat_restored[key])}, the config implies {tuple(leaf.shape)}"
+            )
+    state = params.state
+    nnx.replace_by_pure_dict(state, jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), restored))
+    return params.replace(state=state)
+
+
+def default_sp_weights(kind: str, task: str = "packing") -> Path:
+    """Shipped weights of an SP kind: assets/weights/sp_<kind>/<task>, else .../sp_<kind>/default."""
+    if kind not in KINDS:
+        raise unknown_name("SP network kind", kind, KINDS)
+    task_dir = WEIGHTS_DIR / WEIGHT_DIRS[kind] / task
+    return task_dir if (task_dir / "config.json").is_file() else WEIGHTS_DIR / WEIGHT_DIRS[kind] / "default"
+
+
+def _load_predictor(
+    kind: str, path: str | Path | None, task: str
+) -> tuple[Callable[[jax.Array], jax.Array], SuccessParams]:
+    params = load_success(path or default_sp_weights(kind, task), kind)
+    return (lambda inputs: _predict_jit(params, jnp.asarray(inputs, jnp.float32))), params
+
+
+def load_grasp_predictor(
+    path: str | Path | None = None, task: str = "packing"
+) -> tuple[Callable[[jax.Array], jax.Array], SuccessParams]:
+    """(fn, params) from a checkpoint (default: the shipped grasp weights). fn: (G, 128, 3) hand-frame
+    inputs (grasp_encoding) -> (G,) P(grasp succeeds); jitted."""
+    return _load_predictor("grasp", path, task)
+
+
+def load_place_predictor(
+    path: str | Path | None = None, task: str = "packing"
+) -> tuple[Callable[[jax.Array], jax.Array], SuccessParams]:
+    """(fn, params) from a checkpoint (default: the shipped place weights). fn: (P, 1024, 3) placed
+    inputs (place_encoding) -> (P,) P(place stable); jitted."""
+    return _load_predictor("place", path, task)
+
+
+def sp_models(
+    task: str = "packing", grasp_path: str | Path | None = None, place_path: str | Path | None = None
+):
+    """The shipped SP networks as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs)."""
+    from gpp.costs.sp import SPModels
+
+    grasp = load_success(grasp_path or default_sp_weights("grasp", task), "grasp")
+    place = load_success(place_path or default_sp_weights("place", task), "place")
+    return SPModels(grasp=predict, grasp_params=grasp, place=predict, place_params=place)
+
+
+def sp_predictors(task: str = "packing") -> tuple[Callable, SuccessParams, Callable, SuccessParams]:
+    """(grasp predictor, grasp params, place predictor, place params) of the shipped weights; each
+    predictor is `(params, inputs (B, N, 3)) -> (B,)` as gpp.costs.sp expects."""
+    models = sp_models(task)
+    return models.grasp, models.grasp_params, models.place, models.place_params

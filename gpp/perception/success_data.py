@@ -1,0 +1,402 @@
+"""Training data of the SP networks, made by the full pipeline (not ground truth) and labelled by the judges.
+
+scene (gpp.sim) -> depth cloud (gpp.sensor) -> segmentation -> completion -> grasps sampled on the
+completion (gpp.geometry.grasps) and temporary places sampled on it (gpp.geometry.placements) -> labels:
+grasp = the simulator's ground-truth grasp judge (gpp.geometry.judges); place = the physics stability judge
+(gpp.geometry.physics_stability), with the geometric judge's label stored too. Every object contributes at
+most a fixed number of grasps and places (per-object balance; label frequencies stay natural so that the
+trained probabilities can be calibrated by a temperature). Shards are atomic .npz files: resumable.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import multiprocessing
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gpp import frames
+from gpp.errors import GppError, unknown_name
+from gpp.perception.success import GRASP_POINTS, grasp_encoding, place_encoding
+
+PERCEPTION_MODES = ("full", "gt_segmentation")
+FORMAT_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class SPDataConfig:
+    """What an SP dataset directory holds (dataset.json; resuming requires the same config)."""
+
+    split: str = "train"  # object split: train for training, test1 / test2 for evaluation
+    task: str = "packing"  # scene layout (gpp.sim.scenes.make_scenes)
+    num_shards: int = 64
+    scenes_per_shard: int = 4
+    grasps_per_object: int = 32  # sampled on the completion (antipodal + collision-free there)
+    places_per_object: int = 4  # temporary places sampled on the completion
+    perception: str = "full"  # "full": segmentation + completion nets; "gt_segmentation": true segments
+    min_segment_points: int = 20  # segments below this are not completed (gpp.perception.pipeline)
+    completer: str = ""  # checkpoint directory; "" = the shipped weights of the task
+    segmenter: str = ""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.perception not in PERCEPTION_MODES:
+            raise unknown_name("perception mode", self.perception, PERCEPTION_MODES)
+        if min(self.num_shards, self.scenes_per_shard) < 1:
+            raise GppError("num_shards and scenes_per_shard must be >= 1")
+        if min(self.grasps_per_object, self.places_per_object) < 0:
+            raise GppError("grasps_per_object and places_per_object must be >= 0")
+
+
+# ------------------------------------------------------------------------------------------- kernels
+
+
+@jax.jit
+def _grasp_inputs(points: jax.Array, poses: jax.Array) -> tuple[jax.Array, jax.Array]:
+    mask = jnp.ones(points.shape[0], bool)
+    return jax.vmap(lambda pose: grasp_encoding(points, mask, pose))(poses)
+
+
+@jax.jit
+def _place_inputs(points: jax.Array, poses: jax.Array) -> jax.Array:
+    mask = jnp.ones(points.shape[0], bool)
+    return jax.vmap(lambda pose: place_encoding(points, mask, pose))(poses)
+
+
+@jax.jit
+def _normals(points: jax.Array) -> jax.Array:
+    from gpp.geometry.cloud import estimate_normals
+
+    return estimate_normals(points, jnp.ones(points.shape[0], bool))
+
+
+def _pad_poses(poses: np.ndarray, size: int) -> np.ndarray:
+    out = np.tile(np.eye(4, dtype=np.float32), (size, 1, 1))
+    out[: len(poses)] = poses
+    return out
+
+
+# -------------------------------------------------------------------------------------------- samples
+
+
+def _empty(num_place_points: int) -> dict[str, np.ndarray]:
+    return {
+        "grasp_inputs": np.zeros((0, GRASP_POINTS, 3), np.float32),
+        "grasp_count": np.zeros(0, np.int32),
+        "grasp_label": np.zeros(0, bool),
+        "grasp_antipodal": np.zeros(0, bool),
+        "grasp_object": np.zeros(0, "<U64"),
+        "grasp_category": np.zeros(0, "<U32"),
+        "place_inputs": np.zeros((0, num_place_points, 3), np.float32),
+        "place_label": np.zeros(0, bool),
+        "place_geometric": np.zeros(0, bool),
+        "place_object": np.zeros(0, "<U64"),
+        "place_category": np.zeros(0, "<U32"),
+    }
+
+
+def scene_samples(
+    scene: Any,
+    completer: Any,
+    segmenter: Any,
+    config: SPDataConfig,
+    rng: np.random.Generator,
+) -> dict[str, np.ndarray]:
+    """Labelled SP samples of one settled scene (gpp.sim.scenes.Scene).
+
+    grasp_inputs (G, 128, 3) hand frame [m] (success.grasp_encoding of the completed cloud); grasp_count
+    (G,) completed points in the closing region; grasp_label (G,) the ground-truth grasp judge (exactly one
+    object in the hand, no hand collision with objects / fixtures / table, antipodal on the true shape; the
+    arm is not checked: that is the planner's feasibility test); grasp_antipodal (G,). place_inputs (P,
+    1024, 3) (success.place_encoding); place_label (P,) physics judge; place_geometric (P,) geometric judge
+    on the true cloud. *_object, *_category: the object's name and category.
+    """
+    from gpp.geometry.grasps import sample_grasps
+    from gpp.geometry.judges import judge_grasps
+    from gpp.geometry.physics_stability import judge_placements_physics
+    from gpp.geometry.placements import is_stable_geometric, sample_temporary_places
+    from gpp.perception.pipeline import perceive
+    from gpp.sensor.camera import reference_clouds
+    from gpp.sensor.ground_truth import ground_truth_cloud
+    from gpp.transforms import np_apply
+
+    cloud = reference_clouds([scene])[0]
+    first = np.asarray(cloud.view) == 0  # the workspace view (packing's second view looks into the box)
+    fixture_points = np.asarray(cloud.points, np.float64)[np.asarray(cloud.ids) < 0]
+    perceived = perceive(
+        np.asarray(cloud.points, np.float32)[first],
+        completer,
+        segmenter,
+        np.asarray(cloud.ids)[first],
+        config.min_segment_points,
+        seed=int(rng.integers(2**31)),
+    )
+    n_place = completer.config.num_points_out
+    out = {k: [v] for k, v in _empty(n_place).items()}
+    gt = [ground_truth_cloud(obj) for obj in scene.objects]
+    poses = np.asarray(scene.world_from_obj, np.float64)
+    gt_world = [
+        (np_apply(pose, np.asarray(p, np.float64)), np.asarray(n, np.float64) @ pose[:3, :3].T)
+        for pose, (p, n) in zip(poses, gt, strict=True)
+    ]
+    # Repeat a point up to a size bucket, so that the judge compiles once per bucket, not per scene
+    # (a duplicated point changes no judgement).
+    bucket = 1024 * int(np.ceil(max(len(p) for p, _ in gt_world) / 1024))
+    judge_clouds = [
+        (
+            np.concatenate([p, np.repeat(p[:1], bucket - len(p), 0)]),
+            np.concatenate([n, np.repeat(n[:1], bucket - len(n), 0)]),
+        )
+        for p, n in gt_world
+        if len(p)
+    ]
+    fixture_bucket = 512 * int(np.ceil(max(len(fixture_points), 1) / 512))
+    fixtures = np.concatenate(
+        [
+            fixture_points,
+            np.repeat(
+                fixture_points[:1] if len(fixture_points) else np.full((1, 3), 9.0),
+                fixture_bucket - len(fixture_points),
+                0,
+            ),
+        ]
+    )
+    place_jobs: list[tuple[int, np.ndarray, np.ndarray]] = []
+    for obj in perceived:
+        if obj.gt_id < 0 or len(gt[obj.gt_id][0]) == 0:
+            continue
+        model = scene.objects[obj.gt_id]
+        points = np.asarray(obj.completion_points, np.float32)
+        if config.grasps_per_object > 0:
+            normals = np.asarray(_normals(points), np.float32)
+            grasps = sample_grasps(points, normals, config.grasps_per_object, rng)
+            g = len(grasps.world_from_hand)
+            if g:
+                size = config.grasps_per_object
+                # fixed shapes (poses padded with identities, judged and dropped): one compilation
+                judgement = judge_grasps(judge_clouds, _pad_poses(grasps.world_from_hand, size), fixtures)
+                inputs, count = _grasp_inputs(points, _pad_poses(grasps.world_from_hand, size))
+                out["grasp_inputs"].append(np.asarray(inputs)[:g])
+                out["grasp_count"].append(np.asarray(count, np.int32)[:g])
+                out["grasp_label"].append(np.asarray(judgement.success, bool)[:g])
+                out["grasp_antipodal"].append(np.asarray(judgement.antipodal, bool)[:g])
+                out["grasp_object"].append(np.full(g, model.name, "<U64"))
+                out["grasp_category"].append(np.full(g, model.category, "<U32"))
+        if config.places_per_object > 0:
+            places = sample_temporary_places(points, config.places_per_object, rng)
+            if len(places):
+                place_jobs.append((obj.gt_id, points, places.placed_from_cloud))
+    if place_jobs:
+        models, world_poses, geometric = [], [], []
+        for gt_id, _points, placed_from_cloud in place_jobs:
+            true_points = gt_world[gt_id][0]
+            rows, labels = [], []
+            for placed_from_current in placed_from_cloud:
+                pose = placed_from_current @ poses[gt_id]
+                # The executed release raises a placed object out of the table (as the episodes do);
+                # a completion that is too short leaves the true object above the table and it drops.
+                low = np_apply(pose, np.asarray(gt[gt_id][0], np.float64))[:, 2].min()
+                pose[2, 3] += max(0.0, frames.TABLE_Z - low)
+                rows.append(pose)
+                placed = np_apply(placed_from_current, true_points)
+                placed[:, 2] += max(0.0, frames.TABLE_Z - low)
+                labels.append(bool(is_stable_geometric(placed, table_z=frames.TABLE_Z)))
+            models.append(scene.objects[gt_id])
+            world_poses.append(np.stack(rows))
+            geometric.append(np.asarray(labels, bool))
+        judgements = judge_placements_physics(models, world_poses, frames.TABLE_Z)
+        size = config.places_per_object
+        for (gt_id, points, placed_from_cloud), judgement, geo in zip(
+            place_jobs, judgements, geometric, strict=True
+        ):
+            p = len(placed_from_cloud)
+            inputs = _place_inputs(points, _pad_poses(placed_from_cloud, size))
+            out["place_inputs"].append(np.asarray(inputs)[:p])
+            out["place_label"].append(np.asarray(judgement.stable, bool))
+            out["place_geometric"].append(geo)
+            out["place_object"].append(np.full(p, scene.objects[gt_id].name, "<U64"))
+            out["place_category"].append(np.full(p, scene.objects[gt_id].category, "<U32"))
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+# --------------------------------------------------------------------------------------------- shards
+
+_PERCEPTION: dict[tuple[str, str, str, str], tuple[Any, Any]] = {}
+
+
+def load_perception_models(config: SPDataConfig) -> tuple[Any, Any]:
+    """(completer, segmenter | None) of the config (shipped weights when its paths are empty); cached per
+    process. GppError naming the file when weights are missing."""
+    key = (config.perception, config.task, config.completer, config.segmenter)
+    if key not in _PERCEPTION:
+        from gpp.perception.checkpoint import default_weights, load_checkpoint
+        from gpp.perception.segmentation import TASK_THRESHOLD
+
+        completer = load_checkpoint(
+            config.completer or default_weights("completion", config.task), "completion"
+        )
+        segmenter = None
+        if config.perception == "full":
+            segmenter = load_checkpoint(
+                config.segmenter or default_weights("segmentation", config.task), "segmentation"
+            )
+            if not config.segmenter and config.task in TASK_THRESHOLD:
+                segmenter = segmenter.replace(
+                    config=dataclasses.replace(segmenter.config, threshold=TASK_THRESHOLD[config.task])
+                )
+        _PERCEPTION[key] = (completer, segmenter)
+    return _PERCEPTION[key]
+
+
+def make_shard(config: SPDataConfig, index: int, attempt: int = 0) -> dict[str, np.ndarray]:
+    """The samples of shard index: config.scenes_per_shard scenes, deterministic from (seed, index,
+    attempt); a shard whose scene never settled is retried with the next scene seed."""
+    from gpp.sim.scenes import make_scenes
+
+    completer, segmenter = load_perception_models(config)
+    rng = np.random.default_rng([config.seed, index, attempt, 4099])
+    parts = []
+    for _ in range(config.scenes_per_shard):
+        for _try in range(4):
+            try:
+                scene = make_scenes(config.task, config.split, 1, int(rng.integers(2**31)))[0]
+                break
+            except RuntimeError:  # a scene that never came to rest: draw another one
+                continue
+        else:
+            raise GppError(f"shard {index}: no scene settled in 4 tries")
+        parts.append(scene_samples(scene, completer, segmenter, config, rng))
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _shard_path(directory: Path, index: int) -> Path:
+    return directory / f"shard_{index:05d}.npz"
+
+
+def _write_shard(args: tuple[SPDataConfig, str, int, int]) -> tuple[int, int, int]:
+    config, directory, index, attempt = args
+    arrays = make_shard(config, index, attempt)
+    final = _shard_path(Path(directory), index)
+    temporary = final.with_name(f".{final.stem}.{os.getpid()}.tmp.npz")
+    np.savez(temporary, **arrays)
+    os.replace(temporary, final)
+    return index, len(arrays["grasp_label"]), len(arrays["place_label"])
+
+
+def _config_json(config: SPDataConfig) -> dict:
+    return {"format_version": FORMAT_VERSION, **dataclasses.asdict(config)}
+
+
+def generate_sp_dataset(
+    directory: str | Path,
+    config: SPDataConfig,
+    workers: int = 1,
+    progress: bool = True,
+    time_budget_s: float | None = None,
+) -> Path:
+    """Write config.num_shards shards into directory, keeping those already there (resumption).
+
+    workers > 1: a spawn process pool running JAX on the CPU. time_budget_s: start no shard after this many
+    seconds (load with partial=True). A directory made with another config is refused.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    deadline = None if time_budget_s is None else time.monotonic() + time_budget_s
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    manifest = directory / "dataset.json"
+    if manifest.exists():
+        stored = json.loads(manifest.read_text())
+        if stored != _config_json(config):
+            diff = sorted(k for k in _config_json(config) if stored.get(k) != _config_json(config)[k])
+            raise GppError(
+                f"{manifest} was written with another config (differs in {', '.join(diff)}); "
+                "use a new directory or the same config to resume"
+            )
+    else:
+        load_perception_models(config)  # fail early, naming the missing weights
+        manifest.write_text(json.dumps(_config_json(config), indent=2) + "\n")
+    todo = [i for i in range(config.num_shards) if not _shard_path(directory, i).exists()]
+    columns = (
+        TextColumn(f"SP data {config.split}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("grasps {task.fields[grasps]} places {task.fields[places]}"),
+        TimeRemainingColumn(),
+    )
+    totals = [0, 0]
+    with Progress(*columns, disable=not progress) as bar:
+        task = bar.add_task(
+            "", total=config.num_shards, completed=config.num_shards - len(todo), grasps=0, places=0
+        )
+
+        def advance(result: tuple[int, int, int]) -> None:
+            totals[0] += result[1]
+            totals[1] += result[2]
+            bar.update(task, advance=1, grasps=totals[0], places=totals[1])
+
+        if workers <= 1:
+            for index in todo:
+                if deadline is not None and time.monotonic() > deadline:
+                    break
+                advance(_write_shard((config, str(directory), index, 0)))
+            return directory
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        previous = os.environ.get("JAX_PLATFORMS")
+        os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
+        try:
+            context = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(workers, mp_context=context) as pool:
+                futures = [pool.submit(_write_shard, (config, str(directory), i, 0)) for i in todo]
+                for future in as_completed(futures):
+                    try:
+                        advance(future.result())
+                    except Exception as error:  # one failed shard is skipped; the others are kept
+                        print(f"SP data shard failed: {error!r}")
+                    if deadline is not None and time.monotonic() > deadline:
+                        for pending in futures:
+                            pending.cancel()
+                        break
+        finally:
+            if previous is None:
+                os.environ.pop("JAX_PLATFORMS", None)
+            else:
+                os.environ["JAX_PLATFORMS"] = previous
+    return directory
+
+
+def load_sp_dataset(
+    directory: str | Path, max_shards: int | None = None, partial: bool = False
+) -> dict[str, np.ndarray]:
+    """Concatenated shards of an SP dataset directory (allow_pickle=False); errors name the missing file.
+    partial: skip missing shards (a generation stopped by its time budget)."""
+    directory = Path(directory)
+    manifest = directory / "dataset.json"
+    if not manifest.is_file():
+        raise GppError(f"not an SP dataset (no {manifest})")
+    config = json.loads(manifest.read_text())
+    count = config["num_shards"] if max_shards is None else min(max_shards, config["num_shards"])
+    parts: dict[str, list[np.ndarray]] = {}
+    for index in range(count):
+        path = _shard_path(directory, index)
+        if not path.is_file():
+            if partial:
+                continue
+            raise GppError(f"SP dataset shard missing: {path} (resume generation to complete it)")
+        try:
+            with np.load(path, allow_pickle=False) as shard:
+                for key in shard.files:
+                    parts.setdefault(key, []).append(shard[key])
+        except (OSError, ValueError) as error:
+            raise GppError(f"cannot read SP dataset shard {path}: {error}") from error
+    if not parts:
+        raise GppError(f"SP dataset {directory} has no shards yet (run the generator)")
+    return {key: np.concatenate(values) for key, values in parts.items()}
