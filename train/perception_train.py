@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import time
 from pathlib import Path
 
 import tyro
@@ -23,6 +24,7 @@ class Args:
     data_dir: Path = Path("data/perception")  # shards; an interrupted run resumes from here
     out: Path = Path("assets/weights")  # checkpoints: OUT/segmentation/<task>, OUT/completion/<task>
     workers: int = 1  # data generation processes
+    parts: tuple[str, ...] = ("data", "segmentation", "completion")  # run a subset, e.g. data first
     source: str | None = None  # override the recipe's data source (sim or synthetic)
     data_time_budget_s: float | None = None  # override the recipe's data generation budget
     train_shards: int | None = None  # override the recipe's number of training shards
@@ -32,6 +34,7 @@ class Args:
 
 
 def main(args: Args) -> int:
+    start = time.perf_counter()
     recipe = get_recipe(args.recipe)
     if args.source is not None:
         recipe = dataclasses.replace(
@@ -54,8 +57,9 @@ def main(args: Args) -> int:
             recipe = dataclasses.replace(
                 recipe, **{field: dataclasses.replace(getattr(recipe, field), steps=steps)}
             )
-    report = run_recipe(recipe, args.data_dir, args.out, workers=args.workers)
-    print(f"done in {report['timings_s']['total']:.0f} s; checkpoints under {args.out}")
+    run_recipe(recipe, args.data_dir, args.out, workers=args.workers, parts=args.parts)
+    total = time.perf_counter() - start
+    print(f"done ({', '.join(args.parts)}) in {total:.0f} s; checkpoints under {args.out}")
     return 0
 
 

@@ -37,6 +37,7 @@ class Recipe:
     shape_training: TrainConfig
     uncertainty_training: TrainConfig
     data_time_budget_s: float | None = None  # stop generating training shards after this long
+    completion_input_points: int | None = None  # train the completer on random subsets of this size
 
 
 def _tiny() -> Recipe:
@@ -94,7 +95,29 @@ def _full() -> Recipe:
     )
 
 
-RECIPES = {"tiny": _tiny, "full": _full}
+def _cpu() -> Recipe:
+    """Fallback for a 2-core CPU (about 45 minutes): a narrower segmenter, the reference completer trained
+    on 512-point subsets, fewer scenes."""
+    data = DataConfig(source="sim", split="train", task="packing", num_shards=128, scenes_per_shard=4)
+    return Recipe(
+        name="cpu",
+        segmentation=SegmentationConfig.for_task(
+            "packing", edge_widths=(32, 32), edge2_width=32, global_width=256, head_widths=(128, 64)
+        ),
+        completion=CompletionConfig.for_task("packing"),
+        train_data=data,
+        validation_data=dataclasses.replace(data, num_shards=6, seed=1),
+        segmentation_training=TrainConfig(
+            steps=5000, batch_size=8, steps_per_call=25, learning_rate=2e-3, max_seconds=1080.0
+        ),
+        shape_training=TrainConfig(steps=5000, batch_size=16, steps_per_call=25, max_seconds=960.0),
+        uncertainty_training=TrainConfig(steps=2000, batch_size=16, steps_per_call=25, max_seconds=240.0),
+        data_time_budget_s=480.0,
+        completion_input_points=512,
+    )
+
+
+RECIPES = {"tiny": _tiny, "full": _full, "cpu": _cpu}
 
 
 def get_recipe(name: str, **overrides) -> Recipe:
@@ -104,8 +127,7 @@ def get_recipe(name: str, **overrides) -> Recipe:
     return dataclasses.replace(RECIPES[name](), **overrides)
 
 
-def _subset(data: dict, prefix: str) -> dict:
-    return {k: v for k, v in data.items() if k.startswith(prefix)}
+PARTS = ("data", "segmentation", "completion")
 
 
 def run_recipe(
@@ -115,18 +137,27 @@ def run_recipe(
     workers: int = 1,
     progress: bool = True,
     log=print,
+    parts: tuple[str, ...] = PARTS,
 ) -> dict:
     """Generate (or resume) the data, train and calibrate both networks, write checkpoints under
-    out_dir/segmentation/<task> and out_dir/completion/<task> plus out_dir/training_<name>.json.
+    out_dir/segmentation/<task> and out_dir/completion/<task> plus out_dir/training_<name>[_part].json.
+    parts: a subset of PARTS, e.g. ("data",) first and then the two networks in parallel processes.
     Returns the report (timings, loss histories, validation metrics)."""
+    for part in parts:
+        if part not in PARTS:
+            raise unknown_name("part", part, PARTS)
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    report: dict = {"recipe": recipe.name, "timings_s": {}}
+    suffix = "" if tuple(parts) == PARTS else "_" + "_".join(parts)
+    report: dict = {"recipe": recipe.name, "parts": list(parts), "timings_s": {}}
     start = time.perf_counter()
-    generate_dataset(data_dir / "validation", recipe.validation_data, workers, progress)
-    generate_dataset(
-        data_dir / "train", recipe.train_data, workers, progress, time_budget_s=recipe.data_time_budget_s
-    )
+    if "data" in parts:
+        generate_dataset(data_dir / "validation", recipe.validation_data, workers, progress)
+        generate_dataset(
+            data_dir / "train", recipe.train_data, workers, progress, time_budget_s=recipe.data_time_budget_s
+        )
     report["timings_s"]["data"] = time.perf_counter() - start
+    if parts == ("data",):
+        return report
     train, val = load_dataset(data_dir / "train", partial=True), load_dataset(data_dir / "validation")
     # Calibration and validation need no more than a few thousand segments (host-side nearest neighbours).
     keep = np.random.default_rng(0).permutation(len(val["comp_partial"]))[:1500]
@@ -140,83 +171,88 @@ def run_recipe(
     log(f"data: {report['samples']} in {report['timings_s']['data']:.0f} s")
     bar = "training" if progress else None
 
-    seg, history = train_segmenter(
-        recipe.segmentation,
-        recipe.segmentation_training,
-        train["seg_points"],
-        train["seg_ids"],
-        progress=bar and "segmentation",
-    )
-    report["timings_s"]["segmentation"] = history["seconds"]
-    report["steps"] = {"segmentation": history["steps"]}
-    report["segmentation_loss"] = history["loss"]
-    seg = calibrate_segmenter(seg, val["seg_points"], val["seg_ids"])
-    report["segmentation_validation"], _ = segmentation_report(seg, val["seg_points"], val["seg_ids"])
-    log(f"segmentation: {history['seconds']:.0f} s, validation {report['segmentation_validation']}")
-    # Saved at once, so that a job stopped during completion training keeps the segmenter.
     metadata = {
         "recipe": recipe.name,
         "train_data": dataclasses.asdict(recipe.train_data),
         "samples": report["samples"],
     }
-    save_checkpoint(
-        out_dir / "segmentation" / recipe.segmentation.task,
-        seg,
-        {
-            **metadata,
-            "training": dataclasses.asdict(recipe.segmentation_training),
-            "validation": report["segmentation_validation"],
-        },
-    )
-    _write_report(out_dir, recipe, report)
+    report["steps"] = {}
+    if "segmentation" in parts:
+        seg, history = train_segmenter(
+            recipe.segmentation,
+            recipe.segmentation_training,
+            train["seg_points"],
+            train["seg_ids"],
+            progress=bar and "segmentation",
+        )
+        report["timings_s"]["segmentation"] = history["seconds"]
+        report["steps"]["segmentation"] = history["steps"]
+        report["segmentation_loss"] = history["loss"]
+        seg = calibrate_segmenter(seg, val["seg_points"], val["seg_ids"])
+        report["segmentation_validation"], _ = segmentation_report(seg, val["seg_points"], val["seg_ids"])
+        log(f"segmentation: {history['seconds']:.0f} s, validation {report['segmentation_validation']}")
+        # Saved at once, so that a job stopped during completion training keeps the segmenter.
+        save_checkpoint(
+            out_dir / "segmentation" / recipe.segmentation.task,
+            seg,
+            {
+                **metadata,
+                "training": dataclasses.asdict(recipe.segmentation_training),
+                "validation": report["segmentation_validation"],
+            },
+        )
+        _write_report(out_dir, recipe, report, suffix)
 
-    comp, history = train_completer(
-        recipe.completion,
-        recipe.shape_training,
-        train["comp_partial"],
-        train["comp_gt"],
-        "shape",
-        progress=bar and "completion",
-    )
-    report["timings_s"]["completion_shape"] = history["seconds"]
-    report["steps"]["completion_shape"] = history["steps"]
-    report["completion_shape_loss"] = history["loss"]
-    comp, history = train_completer(
-        recipe.completion,
-        recipe.uncertainty_training,
-        train["comp_partial"],
-        train["comp_gt"],
-        "uncertainty",
-        init=comp,
-        progress=bar and "completion",
-    )
-    report["timings_s"]["completion_uncertainty"] = history["seconds"]
-    report["steps"]["completion_uncertainty"] = history["steps"]
-    report["completion_uncertainty_loss"] = history["loss"]
-    comp = calibrate_completer(comp, val["comp_partial"], val["comp_gt"])
-    report["completion_validation"], _ = completion_report(comp, val["comp_partial"], val["comp_gt"])
-    log(f"completion: validation {report['completion_validation']}")
+    if "completion" in parts:
+        comp, history = train_completer(
+            recipe.completion,
+            recipe.shape_training,
+            train["comp_partial"],
+            train["comp_gt"],
+            "shape",
+            progress=bar and "completion",
+            input_points=recipe.completion_input_points,
+        )
+        report["timings_s"]["completion_shape"] = history["seconds"]
+        report["steps"]["completion_shape"] = history["steps"]
+        report["completion_shape_loss"] = history["loss"]
+        comp, history = train_completer(
+            recipe.completion,
+            recipe.uncertainty_training,
+            train["comp_partial"],
+            train["comp_gt"],
+            "uncertainty",
+            init=comp,
+            progress=bar and "completion",
+            input_points=recipe.completion_input_points,
+        )
+        report["timings_s"]["completion_uncertainty"] = history["seconds"]
+        report["steps"]["completion_uncertainty"] = history["steps"]
+        report["completion_uncertainty_loss"] = history["loss"]
+        comp = calibrate_completer(comp, val["comp_partial"], val["comp_gt"])
+        report["completion_validation"], _ = completion_report(comp, val["comp_partial"], val["comp_gt"])
+        log(f"completion: validation {report['completion_validation']}")
 
-    save_checkpoint(
-        out_dir / "completion" / recipe.completion.task,
-        comp,
-        {
-            **metadata,
-            "training": [
-                dataclasses.asdict(recipe.shape_training),
-                dataclasses.asdict(recipe.uncertainty_training),
-            ],
-            "validation": report["completion_validation"],
-        },
-    )
+        save_checkpoint(
+            out_dir / "completion" / recipe.completion.task,
+            comp,
+            {
+                **metadata,
+                "training": [
+                    dataclasses.asdict(recipe.shape_training),
+                    dataclasses.asdict(recipe.uncertainty_training),
+                ],
+                "validation": report["completion_validation"],
+            },
+        )
     report["timings_s"]["total"] = time.perf_counter() - start
-    _write_report(out_dir, recipe, report)
+    _write_report(out_dir, recipe, report, suffix)
     return report
 
 
-def _write_report(out_dir: Path, recipe: Recipe, report: dict) -> None:
+def _write_report(out_dir: Path, recipe: Recipe, report: dict, suffix: str) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / f"training_{recipe.name}.json").write_text(
+    (out_dir / f"training_{recipe.name}{suffix}.json").write_text(
         json.dumps(report, indent=2, default=_jsonable) + "\n"
     )
 

@@ -224,6 +224,7 @@ def train_completer(
     stage: str,
     init: CompleterParams | None = None,
     progress: str | None = "completion",
+    input_points: int | None = None,
 ) -> tuple[CompleterParams, dict]:
     """One training stage of the completion network on partial clouds (S, n, 3) and ground-truth clouds
     (S, G, 3), world [m].
@@ -231,6 +232,8 @@ def train_completer(
     stage "shape": encoder + decoder on the symmetric Chamfer distance, uncertainty head frozen.
     stage "uncertainty": the uncertainty head on BCE against "nearest ground-truth point <= beta" for the
     (fixed) predicted points, encoder and decoder frozen.
+    input_points: train on this many of each partial cloud's points (a random subset per step), e.g. on a
+    CPU; the encoder's max pool makes the network accept any number of points at inference.
     """
     if stage not in ("shape", "uncertainty"):
         raise ValueError(f"unknown stage {stage!r}; valid stages: shape, uncertainty")
@@ -248,7 +251,11 @@ def train_completer(
         return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, labels.astype(logits.dtype)))
 
     def augment(batch, keys):
-        return jax.vmap(_augment_object)(batch[0], batch[1], keys)
+        partial_batch, gt_batch = jax.vmap(_augment_object)(batch[0], batch[1], keys)
+        if input_points is not None:  # a random subset per sample: cheaper steps, same surfaces
+            order = jax.vmap(lambda k: jax.random.permutation(k, partial_batch.shape[1]))(keys)
+            partial_batch = jnp.take_along_axis(partial_batch, order[:, :input_points, None], axis=1)
+        return partial_batch, gt_batch
 
     trainable = _is_uncertainty if stage == "uncertainty" else (lambda path: not _is_uncertainty(path))
     tx = _frozen(make_optimizer(config), params.state, trainable)
