@@ -31,7 +31,7 @@ from gpp.geometry.antipodal import (
     hand_columns,
 )
 from gpp.geometry.cloud import knn_indices, orient_like
-from gpp.geometry.placements import stable_resting
+from gpp.geometry.placements import centroid_inside, stable_resting
 
 _FAR = 1.0e3
 
@@ -54,6 +54,7 @@ class MCConfig:
     pool: int = 16  # K contact candidates per finger tested on every sample
     pool_preselect: int = 32  # nearest points per finger ranked on the nominal cloud to choose the pool
     place_tolerance: float = 0.004  # m, contact tolerance of the stability test; reference code
+    place_candidates: int = 256  # lowest nominal points per placement tested across the samples
 
 
 DEFAULT_MC = MCConfig()
@@ -80,14 +81,18 @@ def _rotate_between(vector: jnp.ndarray, a: jnp.ndarray, b: jnp.ndarray) -> jnp.
     return vector * c + jnp.cross(v, vector) + v * jnp.sum(v * vector, axis=-1, keepdims=True) / (1.0 + c)
 
 
-def _masked_pca_normal(points: jnp.ndarray, neighbours: jnp.ndarray, weight: jnp.ndarray) -> jnp.ndarray:
-    """(N, 3) points, (N, k) neighbour indices, (N, k) weights -> (N, 3) smallest-variance axes."""
+def _masked_covariance(points: jnp.ndarray, neighbours: jnp.ndarray, weight: jnp.ndarray) -> jnp.ndarray:
+    """(N, 3) points, (N, k) neighbour indices, (N, k) 0/1 weights -> (N, 3, 3) neighbourhood covariances."""
     nbr = points[neighbours]
     w = weight[..., None]
     mean = jnp.sum(nbr * w, axis=1, keepdims=True) / jnp.maximum(jnp.sum(w, axis=1, keepdims=True), 1.0)
-    centred = (nbr - mean) * w
-    cov = jnp.einsum("nki,nkj->nij", centred, nbr - mean)
-    return jnp.linalg.eigh(cov)[1][:, :, 0]
+    centred = nbr - mean
+    return jnp.einsum("nki,nkj->nij", centred * w, centred)
+
+
+def _masked_pca_normal(points: jnp.ndarray, neighbours: jnp.ndarray, weight: jnp.ndarray) -> jnp.ndarray:
+    """(N, 3) smallest-variance axes of the weighted neighbourhoods (exact, eigh)."""
+    return jnp.linalg.eigh(_masked_covariance(points, neighbours, weight))[1][:, :, 0]
 
 
 def sample_shapes(
@@ -105,22 +110,41 @@ def sample_shapes(
     radius = config.neighbour_radius_factor * jnp.max(jnp.where(nbr_valid, spread, 0.0), axis=1) + 1e-6
     sigma = completion_sigma(uncertainties.completion, config.beta, config.completion_prob_floor)
 
-    def one(sample_key):
-        k_dir, k_len, k_seg = jax.random.split(sample_key, 3)
-        direction = jax.random.normal(k_dir, (n, 3))
-        direction = direction / jnp.maximum(jnp.linalg.norm(direction, axis=1, keepdims=True), 1e-12)
-        offset = sigma * jax.random.normal(k_len, (n,))
-        points = cloud.points + direction * offset[:, None]
-        uncertain = uncertainties.segmentation < config.segmentation_threshold
-        keep = cloud.mask & (~uncertain | (jax.random.uniform(k_seg, (n,)) < uncertainties.segmentation))
-        dist = jnp.sqrt(jnp.sum((points[neighbours] - points[:, None, :]) ** 2, axis=-1))
-        weight = (keep[neighbours] & (dist <= radius[:, None])).astype(jnp.float32)
-        pca = orient_like(_masked_pca_normal(points, neighbours, weight), nominal_pca)
-        normals = _rotate_between(cloud.normals, nominal_pca, pca)
-        normals = normals / jnp.maximum(jnp.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
-        return points, normals, keep
-
-    points, normals, mask = jax.vmap(one)(jax.random.split(key, config.n_samples))
+    m = config.n_samples
+    k_dir, k_len, k_seg = jax.random.split(key, 3)
+    direction = jax.random.normal(k_dir, (m, n, 3))
+    direction = direction / jnp.maximum(jnp.linalg.norm(direction, axis=-1, keepdims=True), 1e-12)
+    offset = direction * (sigma * jax.random.normal(k_len, (m, n)))[..., None]
+    points = cloud.points[None] + offset  # (M, N, 3)
+    uncertain = uncertainties.segmentation < config.segmentation_threshold
+    mask = cloud.mask[None] & (
+        ~uncertain[None] | (jax.random.uniform(k_seg, (m, n)) < uncertainties.segmentation[None])
+    )
+    # neighbourhoods of the nominal cloud, gathered for all samples at once (an unbatched gather: fast on CPU)
+    nbr = jnp.take(points, neighbours, axis=1)  # (M, N, k, 3)
+    dist = jnp.sqrt(jnp.sum((nbr - points[:, :, None, :]) ** 2, axis=-1))
+    weight = (jnp.take(mask, neighbours, axis=1) & (dist <= radius[None, :, None])).astype(jnp.float32)
+    w = weight[..., None]
+    mean = jnp.sum(nbr * w, axis=2, keepdims=True) / jnp.maximum(jnp.sum(w, axis=2, keepdims=True), 1.0)
+    centred = nbr - mean
+    # covariance entries and power iteration written out: batched 3x3 dot_generals are slow on XLA-CPU
+    cx, cy, cz = (centred[..., j] for j in range(3))
+    wx, wy, wz = cx * weight, cy * weight, cz * weight
+    xx, yy, zz = jnp.sum(wx * cx, -1), jnp.sum(wy * cy, -1), jnp.sum(wz * cz, -1)
+    xy, xz, yz = jnp.sum(wx * cy, -1), jnp.sum(wx * cz, -1), jnp.sum(wy * cz, -1)
+    trace = xx + yy + zz
+    start = jnp.broadcast_to(nominal_pca, (m, n, 3))
+    vx, vy, vz = start[..., 0], start[..., 1], start[..., 2]
+    for _ in range(8):  # power iteration on trace*I - C from the nominal normal (exact when C is unchanged)
+        ux = (trace - xx) * vx - xy * vy - xz * vz
+        uy = -xy * vx + (trace - yy) * vy - yz * vz
+        uz = -xz * vx - yz * vy + (trace - zz) * vz
+        norm = jnp.maximum(jnp.sqrt(ux * ux + uy * uy + uz * uz), 1e-30)
+        vx, vy, vz = ux / norm, uy / norm, uz / norm
+    start = start.reshape(m * n, 3)
+    pca = orient_like(jnp.stack([vx, vy, vz], axis=-1).reshape(m * n, 3), start)
+    normals = _rotate_between(jnp.broadcast_to(cloud.normals, (m, n, 3)).reshape(m * n, 3), start, pca)
+    normals = (normals / jnp.maximum(jnp.linalg.norm(normals, axis=1, keepdims=True), 1e-12)).reshape(m, n, 3)
     return ShapeSamples(points, normals, mask)
 
 
@@ -217,17 +241,58 @@ def mc_grasp_counts(
 
 
 def mc_place_counts(
-    samples: ShapeSamples, placed_from_cloud: jnp.ndarray, config: MCConfig = DEFAULT_MC
+    samples: ShapeSamples,
+    placed_from_cloud: jnp.ndarray,
+    config: MCConfig = DEFAULT_MC,
+    cloud: ObjectCloud | None = None,
 ) -> jnp.ndarray:
-    """(P, 4, 4) placements x M samples -> (P,) int32 number of samples resting stably there."""
+    """(P, 4, 4) placements x M samples -> (P,) int32 number of samples resting stably there.
+
+    With the nominal `cloud`, each placement first gathers the `config.place_candidates` nominal points
+    lowest at that placement and tests only those across the samples (the centroid still uses every
+    point); without it every sample point is tested (`stable_resting`).
+    """
+    if cloud is None:
+
+        def per_place_dense(pose):
+            stable = jax.vmap(lambda p, m: stable_resting(p, m, pose, config.place_tolerance))(
+                samples.points, samples.mask
+            )
+            return jnp.sum(stable.astype(jnp.int32))
+
+        return jax.vmap(per_place_dense)(placed_from_cloud)
+
+    weight = samples.mask.astype(samples.points.dtype)
+    centroids = jnp.sum(samples.points * weight[..., None], axis=1) / jnp.maximum(
+        jnp.sum(weight, axis=1, keepdims=True), 1.0
+    )  # (M, 3)
+    c = min(config.place_candidates, cloud.points.shape[0])
 
     def per_place(pose):
-        stable = jax.vmap(lambda p, m: stable_resting(p, m, pose, config.place_tolerance))(
-            samples.points, samples.mask
+        r, t = pose[:3, :3], pose[:3, 3]
+        z = cloud.points @ r[2] + t[2]
+        cand = jax.lax.top_k(-jnp.where(cloud.mask, z, _FAR), c)[1]
+        points = jnp.take(samples.points, cand, axis=1, mode="clip")
+        mask = jnp.take(samples.mask, cand, axis=1, mode="clip")
+        centre_xy = centroids @ r[:2].T + t[:2]  # (M, 2)
+        stable = jax.vmap(lambda p, m, cxy: _stable_at(p, m, cxy, pose, config.place_tolerance))(
+            points, mask, centre_xy
         )
         return jnp.sum(stable.astype(jnp.int32))
 
     return jax.vmap(per_place)(placed_from_cloud)
+
+
+def _stable_at(points, mask, centre_xy, pose, tolerance):
+    """`stable_resting` on gathered low points with a given placed centroid (x, y)."""
+    r, t = pose[:3, :3], pose[:3, 3]
+    px, py, pz = points[:, 0], points[:, 1], points[:, 2]
+    x = px * r[0, 0] + py * r[0, 1] + pz * r[0, 2] + t[0]
+    y = px * r[1, 0] + py * r[1, 1] + pz * r[1, 2] + t[1]
+    z = px * r[2, 0] + py * r[2, 1] + pz * r[2, 2] + t[2]
+    z_min = jnp.min(jnp.where(mask, z, jnp.inf))
+    contact = mask & (z <= z_min + tolerance)
+    return centroid_inside(x - centre_xy[0], y - centre_xy[1], contact)
 
 
 def laplace_probability(count: jnp.ndarray, n_samples: int) -> jnp.ndarray:

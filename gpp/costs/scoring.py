@@ -75,7 +75,7 @@ def _place_probs(estimator, cloud, uncertainties, places, triangles, samples, sp
     if estimator == "cu":
         return cu_place_probability(triangles, uncertainties)
     if estimator == "mc":
-        counts = mc_place_counts(samples, places, config.mc)
+        counts = mc_place_counts(samples, places, config.mc, cloud)
         return laplace_probability(counts, samples.points.shape[0])
     models = SPModels(None, None, sp_place, sp_params)
     return sp_place_probability(models, cloud, places)

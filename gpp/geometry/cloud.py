@@ -99,4 +99,3 @@ def estimate_normals(points: jnp.ndarray, mask: jnp.ndarray, k: int = 16) -> jnp
     idx = knn_indices(points, mask, k)
     normals = pca_normals(points, idx)
     return orient_away_from(normals, points, masked_centroid(points, mask))
-

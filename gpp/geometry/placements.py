@@ -194,14 +194,19 @@ def stable_resting(
     cx, cy = jnp.sum(x * weight) / count, jnp.sum(y * weight) / count
     z_min = jnp.min(jnp.where(mask, z, jnp.inf))
     contact = mask & (z <= z_min + tolerance)
-    dx, dy = x - cx, y - cy
+    return centroid_inside(x - cx, y - cy, contact)
+
+
+def centroid_inside(dx: jnp.ndarray, dy: jnp.ndarray, contact: jnp.ndarray) -> jnp.ndarray:
+    """True iff the origin lies inside the 2-D convex hull of the contact points (dx, dy) (K,): no angular
+    gap of pi or more between consecutive contacts around it (a contact at the origin counts as inside)."""
     on_centre = jnp.any(contact & (dx * dx + dy * dy < 1e-12))
-    angle = jnp.where(contact, jnp.arctan2(dy, dx), jnp.inf)
-    angle = jnp.sort(angle)
+    raw = jnp.arctan2(dy, dx)
+    angle = jnp.sort(jnp.where(contact, raw, jnp.inf))
     n_contact = jnp.sum(contact)
     valid_next = jnp.arange(angle.shape[0] - 1) < n_contact - 1
     gaps = jnp.where(valid_next, angle[1:] - angle[:-1], 0.0)
-    wrap = angle[0] + 2.0 * jnp.pi - jnp.max(jnp.where(contact, jnp.arctan2(dy, dx), -jnp.inf))
+    wrap = angle[0] + 2.0 * jnp.pi - jnp.max(jnp.where(contact, raw, -jnp.inf))
     max_gap = jnp.maximum(jnp.max(gaps), wrap)
     return on_centre | ((n_contact >= 3) & (max_gap < jnp.pi - 1e-6))
 
