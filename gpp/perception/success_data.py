@@ -294,22 +294,7 @@ def _config_json(config: SPDataConfig) -> dict:
     return {"format_version": FORMAT_VERSION, **dataclasses.asdict(config)}
 
 
-def generate_sp_dataset(
-    directory: str | Path,
-    config: SPDataConfig,
-    workers: int = 1,
-    progress: bool = True,
-    time_budget_s: float | None = None,
-) -> Path:
-    """Write config.num_shards shards into directory, keeping those already there (resumption).
-
-    workers > 1: a spawn process pool running JAX on the CPU. time_budget_s: start no shard after this many
-    seconds (load with partial=True). A directory made with another config is refused.
-    """
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    deadline = None if time_budget_s is None else time.monotonic() + time_budget_s
-    directory = Path(directory)
+def _check_manifest(directory: Path, config: SPDataConfig) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     manifest = directory / "dataset.json"
     if manifest.exists():
@@ -323,9 +308,37 @@ def generate_sp_dataset(
     else:
         load_perception_models(config)  # fail early, naming the missing weights
         manifest.write_text(json.dumps(_config_json(config), indent=2) + "\n")
-    todo = [i for i in range(config.num_shards) if not _shard_path(directory, i).exists()]
+
+
+def generate_sp_datasets(
+    jobs: list[tuple[str | Path, SPDataConfig]],
+    workers: int = 1,
+    progress: bool = True,
+    time_budget_s: float | None = None,
+) -> list[Path]:
+    """Write the shards of several datasets (directory, config) in one process pool, keeping shards that
+    exist (resumption). Shards of the datasets interleave in proportion to their sizes, so a time budget
+    cuts every dataset by about the same fraction (load them with partial=True).
+
+    workers > 1: a spawn process pool running JAX on the CPU (the accelerator stays free for training).
+    time_budget_s: start no shard after this many seconds. A directory made with another config is refused.
+    """
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    deadline = None if time_budget_s is None else time.monotonic() + time_budget_s
+    directories = [Path(d) for d, _ in jobs]
+    for directory, (_, config) in zip(directories, jobs, strict=True):
+        _check_manifest(directory, config)
+    queue: list[tuple[float, SPDataConfig, Path, int]] = []
+    total = 0
+    for directory, (_, config) in zip(directories, jobs, strict=True):
+        total += config.num_shards
+        for i in range(config.num_shards):
+            if not _shard_path(directory, i).exists():
+                queue.append(((i + 0.5) / config.num_shards, config, directory, i))
+    queue.sort(key=lambda job: job[0])
     columns = (
-        TextColumn(f"SP data {config.split}"),
+        TextColumn("SP data " + "/".join(c.split for _, c in jobs)),
         BarColumn(),
         MofNCompleteColumn(),
         TextColumn("grasps {task.fields[grasps]} places {task.fields[places]}"),
@@ -333,9 +346,7 @@ def generate_sp_dataset(
     )
     totals = [0, 0]
     with Progress(*columns, disable=not progress) as bar:
-        task = bar.add_task(
-            "", total=config.num_shards, completed=config.num_shards - len(todo), grasps=0, places=0
-        )
+        task = bar.add_task("", total=total, completed=total - len(queue), grasps=0, places=0)
 
         def advance(result: tuple[int, int, int]) -> None:
             totals[0] += result[1]
@@ -343,11 +354,11 @@ def generate_sp_dataset(
             bar.update(task, advance=1, grasps=totals[0], places=totals[1])
 
         if workers <= 1:
-            for index in todo:
+            for _, config, directory, index in queue:
                 if deadline is not None and time.monotonic() > deadline:
                     break
                 advance(_write_shard((config, str(directory), index, 0)))
-            return directory
+            return directories
         from concurrent.futures import ProcessPoolExecutor, as_completed
 
         previous = os.environ.get("JAX_PLATFORMS")
@@ -355,11 +366,11 @@ def generate_sp_dataset(
         try:
             context = multiprocessing.get_context("spawn")
             with ProcessPoolExecutor(workers, mp_context=context) as pool:
-                futures = [pool.submit(_write_shard, (config, str(directory), i, 0)) for i in todo]
+                futures = [pool.submit(_write_shard, (c, str(d), i, 0)) for _, c, d, i in queue]
                 for future in as_completed(futures):
                     try:
                         advance(future.result())
-                    except Exception as error:  # one failed shard is skipped; the others are kept
+                    except Exception as error:  # a failed shard is left missing; the others are kept
                         print(f"SP data shard failed: {error!r}")
                     if deadline is not None and time.monotonic() > deadline:
                         for pending in futures:
@@ -370,7 +381,18 @@ def generate_sp_dataset(
                 os.environ.pop("JAX_PLATFORMS", None)
             else:
                 os.environ["JAX_PLATFORMS"] = previous
-    return directory
+    return directories
+
+
+def generate_sp_dataset(
+    directory: str | Path,
+    config: SPDataConfig,
+    workers: int = 1,
+    progress: bool = True,
+    time_budget_s: float | None = None,
+) -> Path:
+    """One dataset: see generate_sp_datasets."""
+    return generate_sp_datasets([(directory, config)], workers, progress, time_budget_s)[0]
 
 
 def load_sp_dataset(

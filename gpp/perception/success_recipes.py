@@ -1,0 +1,151 @@
+"""Recipes of the SP networks: data (train, a held-out val of the train split for calibration, test1,
+test2), the two networks' sizes and schedules, and the run that generates, trains, calibrates, saves and
+evaluates. "tiny" is the CPU configuration of the tests; "full" is the GPU job (train/sp_gpu_job.sh)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+from gpp.errors import GppError, unknown_name
+from gpp.perception.success import SuccessConfig, save_success
+from gpp.perception.success_data import SPDataConfig, generate_sp_datasets, load_sp_dataset
+from gpp.perception.success_eval import evaluate
+from gpp.perception.success_training import calibrate, train_success
+from gpp.perception.training import TrainConfig
+
+SPLITS = ("train", "val", "test1", "test2")
+
+
+@dataclasses.dataclass(frozen=True)
+class SPRecipe:
+    """One SP training run. shards: per dataset (train, val, test1, test2) the number of shards."""
+
+    name: str
+    task: str = "packing"
+    shards: tuple[int, int, int, int] = (256, 24, 48, 48)
+    scenes_per_shard: int = 2
+    grasps_per_object: int = 32
+    places_per_object: int = 4
+    perception: str = "full"
+    completer: str = ""  # checkpoint directories; "" = the shipped weights
+    segmenter: str = ""
+    data_budget_s: float | None = None  # stop starting shards after this long (datasets cut evenly)
+    grasp_model: SuccessConfig = SuccessConfig.for_kind("grasp")
+    place_model: SuccessConfig = SuccessConfig.for_kind("place")
+    grasp_train: TrainConfig = TrainConfig(steps=6000, batch_size=128, learning_rate=1e-3, warmup_steps=200)
+    place_train: TrainConfig = TrainConfig(steps=4000, batch_size=64, learning_rate=1e-3, warmup_steps=200)
+    seed: int = 0
+
+    def data_config(self, split: str) -> SPDataConfig:
+        """The SPDataConfig of one of SPLITS (val: the train objects in other scenes)."""
+        if split not in SPLITS:
+            raise unknown_name("SP dataset", split, SPLITS)
+        index = SPLITS.index(split)
+        return SPDataConfig(
+            split="train" if split == "val" else split,
+            task=self.task,
+            num_shards=self.shards[index],
+            scenes_per_shard=self.scenes_per_shard,
+            grasps_per_object=self.grasps_per_object,
+            places_per_object=self.places_per_object,
+            perception=self.perception,
+            completer=self.completer,
+            segmenter=self.segmenter,
+            seed=self.seed + 1000 * index,
+        )
+
+
+def _tiny() -> SPRecipe:
+    small = {"encoder_widths1": (16, 32), "encoder_widths2": (32, 64), "head_widths": (64,)}
+    return SPRecipe(
+        name="tiny",
+        shards=(2, 1, 1, 1),
+        scenes_per_shard=1,
+        grasps_per_object=16,
+        places_per_object=2,
+        grasp_model=SuccessConfig.for_kind("grasp", **small),
+        place_model=SuccessConfig.for_kind("place", **small),
+        grasp_train=TrainConfig(
+            steps=40, batch_size=16, steps_per_call=20, learning_rate=3e-3, warmup_steps=1
+        ),
+        place_train=TrainConfig(
+            steps=40, batch_size=8, steps_per_call=20, learning_rate=3e-3, warmup_steps=1
+        ),
+    )
+
+
+def _full() -> SPRecipe:
+    return SPRecipe(name="full")
+
+
+RECIPES = {"tiny": _tiny, "full": _full}
+
+
+def get_recipe(name: str, **overrides) -> SPRecipe:
+    """A named recipe with field overrides (unknown name -> GppError listing the valid ones)."""
+    if name not in RECIPES:
+        raise unknown_name("SP recipe", name, list(RECIPES))
+    return dataclasses.replace(RECIPES[name](), **overrides)
+
+
+def run_sp_recipe(
+    recipe: SPRecipe,
+    data_dir: str | Path,
+    out_dir: str | Path,
+    workers: int = 1,
+    progress: bool = True,
+    train_seconds: float | None = None,
+) -> dict:
+    """Generate (or resume) the four datasets under data_dir, train both networks on train, calibrate them
+    on val, write out_dir/weights/sp_{grasp,place}/default/ and out_dir/eval/ (report.json, table.md,
+    reliability PNGs). train_seconds: time budget of each network's training. Returns the report."""
+    start = time.perf_counter()
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    jobs = [(data_dir / split, recipe.data_config(split)) for split in SPLITS]
+    generate_sp_datasets(jobs, workers, progress, recipe.data_budget_s)
+    data_seconds = time.perf_counter() - start
+    datasets = {split: load_sp_dataset(data_dir / split, partial=True) for split in SPLITS}
+    counts = {s: {k: int(len(d[f"{k}_label"])) for k in ("grasp", "place")} for s, d in datasets.items()}
+    if progress:
+        print(f"SP data ({data_seconds:.0f} s): {counts}")
+    models, training = {}, {}
+    for kind, model_config, train_config in (
+        ("grasp", recipe.grasp_model, recipe.grasp_train),
+        ("place", recipe.place_model, recipe.place_train),
+    ):
+        inputs = datasets["train"][f"{kind}_inputs"]
+        labels = datasets["train"][f"{kind}_label"]
+        if len(labels) == 0 or len(datasets["val"][f"{kind}_label"]) == 0:
+            raise GppError(
+                f"no {kind} samples in {data_dir / 'train'} or {data_dir / 'val'}: generate more data"
+            )
+        # the place input size is the completion's output size
+        model_config = dataclasses.replace(model_config, num_points=int(inputs.shape[1]))
+        if train_seconds is not None:
+            train_config = dataclasses.replace(train_config, max_seconds=train_seconds)
+        params, info = train_success(model_config, train_config, inputs, labels, progress=f"SP {kind}")
+        params = calibrate(params, datasets["val"][f"{kind}_inputs"], datasets["val"][f"{kind}_label"])
+        metadata = {
+            "recipe": recipe.name,
+            "task": recipe.task,
+            "train_samples": counts["train"][kind],
+            "val_samples": counts["val"][kind],
+            "train_positive_rate": float(labels.mean()),
+            "steps": info["steps"],
+            "train_seconds": info["seconds"],
+            "final_loss": info["loss"][-1] if info["loss"] else None,
+            "data": {s: dataclasses.asdict(recipe.data_config(s)) for s in SPLITS},
+        }
+        save_success(out_dir / "weights" / f"sp_{kind}" / "default", params, metadata)
+        models[kind] = params
+        training[kind] = {"loss": info["loss"], "seconds": info["seconds"], "steps": info["steps"]}
+    report = evaluate(models, datasets, out_dir / "eval")
+    report.update(counts=counts, training=training, data_seconds=data_seconds)
+    report["seconds"] = time.perf_counter() - start
+    (out_dir / "eval" / "run.json").write_text(
+        json.dumps({k: report[k] for k in ("counts", "training", "data_seconds", "seconds")}, indent=2) + "\n"
+    )
+    return report

@@ -1,0 +1,156 @@
+"""Training, temperature calibration and scoring of the SP networks (gpp.perception.success).
+
+Training reuses the perception trainer (gpp.perception.training: Adam, warm-up + cosine schedule, one
+jitted lax.scan per call); the loss is the mean BCE of the logits against the judges' labels.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from gpp.errors import GppError
+from gpp.perception.calibration import (
+    _golden_section,
+    auroc,
+    binary_nll,
+    expected_calibration_error,
+)
+from gpp.perception.success import (
+    SuccessConfig,
+    SuccessParams,
+    _logits_jit,
+    batched,
+    distinct_rows,
+    init_success,
+    success_logit,
+)
+from gpp.perception.training import TrainConfig, TrainState, _fit, make_optimizer
+
+
+def _augment_grasp(points: jax.Array, key: jax.Array) -> jax.Array:
+    """Half a turn about the approach axis (x, y -> -x, -y) swaps the fingers: same grasp outcome."""
+    flip = jax.random.bernoulli(key)
+    sign = jnp.where(flip, jnp.array([-1.0, -1.0, 1.0]), jnp.ones(3))
+    return points * sign
+
+
+def _augment_place(points: jax.Array, key: jax.Array) -> jax.Array:
+    """A yaw about the vertical through the bottom centre leaves a placement's stability unchanged."""
+    angle = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    rotation = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], points.dtype)
+    return points @ rotation.T
+
+
+def train_success(
+    model_config: SuccessConfig,
+    config: TrainConfig,
+    inputs: np.ndarray,
+    labels: np.ndarray,
+    init: SuccessParams | None = None,
+    progress: str | None = "SP",
+) -> tuple[SuccessParams, dict]:
+    """Train an SP network on inputs (S, N, 3) (success.grasp_encoding / place_encoding) and labels (S,)
+    bool with BCE. Returns the params and {"loss": per-call means, "seconds", "steps"}."""
+    inputs = np.asarray(inputs, np.float32)
+    labels = np.asarray(labels, np.float32)
+    if inputs.ndim != 3 or inputs.shape[1:] != (model_config.num_points, 3):
+        raise GppError(
+            f"SP {model_config.kind} inputs must have shape (S, {model_config.num_points}, 3), "
+            f"got {inputs.shape}"
+        )
+    if len(labels) != len(inputs) or len(inputs) == 0:
+        raise GppError(f"need one label per input and at least one sample, got {len(inputs)}/{len(labels)}")
+    params = init or init_success(model_config, config.seed)
+    graphdef = params.graphdef
+    augment_one = _augment_grasp if model_config.kind == "grasp" else _augment_place
+
+    def loss_fn(state, batch_inputs, batch_labels):
+        p = SuccessParams(state=state, graphdef=graphdef, config=model_config)
+        logits = jax.vmap(success_logit, in_axes=(None, 0))(p, batch_inputs)
+        return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, batch_labels))
+
+    def augment(batch, keys):
+        return jax.vmap(augment_one)(batch[0], keys), batch[1]
+
+    tx = make_optimizer(config)
+    ts = TrainState(
+        params.state, tx.init(params.state), jax.random.key(config.seed), jnp.zeros((), jnp.int32)
+    )
+    start = time.perf_counter()
+    ts, history = _fit(ts, loss_fn, tx, (inputs, labels), augment, config, progress)
+    return params.replace(state=ts.state), {
+        "loss": history,
+        "seconds": time.perf_counter() - start,
+        "steps": int(ts.step),
+    }
+
+
+def success_logits(params: SuccessParams, inputs: np.ndarray, batch_size: int = 256) -> np.ndarray:
+    """Host: raw logits (S,) of inputs (S, N, 3)."""
+    return batched(_logits_jit, params, inputs, batch_size)
+
+
+def gate(params: SuccessParams, inputs: np.ndarray) -> np.ndarray:
+    """(S,) bool: inputs with at least config.min_points distinct points (others get probability 0)."""
+    if params.config.min_points <= 0:
+        return np.ones(len(inputs), bool)
+    counts = np.asarray(jax.jit(jax.vmap(distinct_rows))(jnp.asarray(inputs, jnp.float32)))
+    return counts >= params.config.min_points
+
+
+def probabilities(logits: np.ndarray, temperature: float, gated: np.ndarray | None = None) -> np.ndarray:
+    """sigmoid(logits / T), zero where gated is False."""
+    p = 1.0 / (1.0 + np.exp(-np.asarray(logits, np.float64) / temperature))
+    if gated is not None:
+        p = np.where(gated, p, 0.0)
+    return p.astype(np.float32)
+
+
+def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
+    """Temperature T minimising the BCE of sigmoid(logit / T) on held-out (logits, labels): golden-section
+    search on log T in [log 0.05, log 20] (temperature scaling, Guo et al. 2017)."""
+    logits = np.asarray(logits, np.float64)
+    labels = np.asarray(labels, bool)
+    if len(logits) == 0:
+        raise GppError("temperature calibration needs held-out samples")
+    return float(
+        np.exp(_golden_section(lambda t: binary_nll(probabilities(logits, np.exp(t)), labels), -3.0, 3.0))
+    )
+
+
+def calibrate(params: SuccessParams, inputs: np.ndarray, labels: np.ndarray) -> SuccessParams:
+    """params with config.temperature fitted on held-out inputs (S, N, 3) / labels (S,) (inputs below
+    config.min_points are left out: their probability is 0 whatever T)."""
+    kept = gate(params, inputs)
+    temperature = fit_temperature(success_logits(params, inputs[kept]), np.asarray(labels)[kept])
+    return params.replace(config=dataclasses.replace(params.config, temperature=temperature))
+
+
+def success_scores(probability: np.ndarray, labels: np.ndarray, threshold: float = 0.95) -> dict:
+    """Accuracy at 0.5, precision/recall at `threshold`, AUROC, ECE (15 bins of P(success)), BCE, counts.
+
+    precision_at_threshold is NaN when no sample reaches the threshold (the paper's supplement reports
+    precision at 0.95 on Test-1 and 0.90 on Test-2)."""
+    probability = np.asarray(probability, np.float64)
+    labels = np.asarray(labels, bool)
+    predicted = probability >= threshold
+    positives = int(labels.sum())
+    return {
+        "n": int(len(labels)),
+        "positive_rate": float(labels.mean()) if len(labels) else float("nan"),
+        "accuracy": float(np.mean((probability >= 0.5) == labels)) if len(labels) else float("nan"),
+        "threshold": float(threshold),
+        "precision_at_threshold": float(labels[predicted].mean()) if predicted.any() else float("nan"),
+        "recall_at_threshold": float(labels[predicted].sum() / positives) if positives else float("nan"),
+        "predicted_at_threshold": int(predicted.sum()),
+        "auroc": auroc(probability, labels) if 0 < positives < len(labels) else float("nan"),
+        "ece": expected_calibration_error(probability, labels) if len(labels) else float("nan"),
+        "bce": binary_nll(probability, labels) if len(labels) else float("nan"),
+    }

@@ -1,0 +1,66 @@
+"""Generate SP data with the full pipeline, train + calibrate the grasp and place success networks, evaluate.
+
+Examples:
+  python train/sp_train.py --recipe tiny --perception gt_segmentation --completer /tmp/tiny_completer \
+      --data-dir /tmp/spdata --out /tmp/sp                                        # CPU smoke run
+  python train/sp_train.py --recipe full --workers 16 --data-budget-s 240 --out $OUT   # GPU job
+Weights land in OUT/weights/sp_grasp/default and OUT/weights/sp_place/default; evaluation in OUT/eval.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from pathlib import Path
+
+import tyro
+
+import gpp  # noqa: F401  (process flags before jax)
+from gpp.perception.success_recipes import get_recipe, run_sp_recipe
+
+
+@dataclasses.dataclass(frozen=True)
+class Args:
+    recipe: str = "tiny"  # tiny (CPU test) or full (GPU)
+    data_dir: Path = Path("data/sp")  # shards of train/val/test1/test2; an interrupted run resumes here
+    out: Path = Path("runs/sp")  # OUT/weights/sp_{grasp,place}/default and OUT/eval
+    workers: int = 1  # data generation processes
+    perception: str | None = None  # override: full (segmentation + completion nets) or gt_segmentation
+    completer: str | None = None  # override the completion checkpoint (default: shipped weights)
+    segmenter: str | None = None  # override the segmentation checkpoint (default: shipped weights)
+    data_budget_s: float | None = None  # stop starting data shards after this long
+    train_seconds: float | None = None  # time budget of each network's training
+    shards: tuple[int, int, int, int] | None = None  # override shards of train, val, test1, test2
+    grasp_steps: int | None = None
+    place_steps: int | None = None
+
+
+def main(args: Args) -> int:
+    overrides = {
+        k: v
+        for k, v in (
+            ("perception", args.perception),
+            ("completer", args.completer),
+            ("segmenter", args.segmenter),
+            ("data_budget_s", args.data_budget_s),
+            ("shards", args.shards),
+        )
+        if v is not None
+    }
+    recipe = get_recipe(args.recipe, **overrides)
+    if args.grasp_steps is not None:
+        recipe = dataclasses.replace(
+            recipe, grasp_train=dataclasses.replace(recipe.grasp_train, steps=args.grasp_steps)
+        )
+    if args.place_steps is not None:
+        recipe = dataclasses.replace(
+            recipe, place_train=dataclasses.replace(recipe.place_train, steps=args.place_steps)
+        )
+    report = run_sp_recipe(recipe, args.data_dir, args.out, args.workers, train_seconds=args.train_seconds)
+    print(report["table"])
+    print(f"done in {report['seconds']:.0f} s; weights under {args.out / 'weights'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(tyro.cli(Args)))
