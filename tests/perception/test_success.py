@@ -1,0 +1,173 @@
+"""SP networks: encodings vs NumPy references, batched == unbatched, the min-points gate, a tiny training run,
+temperature calibration, checkpoints and their errors, scores."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from gpp.errors import GppError
+from gpp.geometry.gripper import DEFAULT_GRIPPER
+from gpp.perception.success import (
+    MIN_GRASP_POINTS,
+    SuccessConfig,
+    distinct_rows,
+    grasp_encoding,
+    init_success,
+    load_grasp_predictor,
+    load_success,
+    place_encoding,
+    predict,
+    save_success,
+    success_probability,
+)
+from gpp.perception.success_training import fit_temperature, success_scores, train_success
+from gpp.transforms import np_random_rotation
+
+SMALL = {"encoder_widths1": (8, 16), "encoder_widths2": (16, 32), "head_widths": (32,)}
+TOL = 1e-5  # m, float32 transforms of points within 0.2 m
+
+
+def _hand_pose(rng: np.random.Generator, centre: np.ndarray) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = np_random_rotation(rng)
+    pose[:3, 3] = centre
+    return pose
+
+
+def _np_grasp_encoding(points, mask, world_from_hand, num_points=128):
+    hand = (points - world_from_hand[:3, 3]) @ world_from_hand[:3, :3]
+    half = np.asarray(DEFAULT_GRIPPER.closing_half_extents)
+    inside = np.flatnonzero(mask & np.all(np.abs(hand) <= half, axis=1))
+    if len(inside) == 0:
+        return np.zeros((num_points, 3)), 0
+    ranks = [k * len(inside) // num_points for k in range(num_points)]
+    return hand[inside[ranks]], len(inside)
+
+
+@pytest.mark.parametrize("n_points,spread", [(400, 0.03), (3000, 0.02), (300, 0.3)])
+def test_grasp_encoding_matches_numpy(n_points, spread):
+    rng = np.random.default_rng(n_points)
+    points = rng.normal(0, spread, (n_points, 3)) + np.array([0.4, 0.0, 0.0])
+    mask = rng.random(n_points) > 0.1
+    for _ in range(3):
+        pose = _hand_pose(rng, np.array([0.4, 0.0, 0.0]) + rng.normal(0, 0.005, 3))
+        got, count = grasp_encoding(
+            jnp.asarray(points, jnp.float32), jnp.asarray(mask), jnp.asarray(pose, jnp.float32)
+        )
+        want, want_count = _np_grasp_encoding(points, mask, pose)
+        assert int(count) == want_count
+        np.testing.assert_allclose(np.asarray(got), want, atol=TOL)
+        assert np.all(np.abs(np.asarray(got)) <= np.asarray(DEFAULT_GRIPPER.closing_half_extents) + TOL)
+
+
+def test_grasp_encoding_empty_region_is_zero():
+    points = jnp.asarray(np.random.default_rng(0).normal(0, 0.01, (64, 3)) + 1.0, jnp.float32)
+    got, count = grasp_encoding(points, jnp.ones(64, bool), jnp.eye(4))
+    assert int(count) == 0
+    assert np.all(np.asarray(got) == 0.0)
+
+
+def test_place_encoding_bottom_centre_matches_numpy():
+    rng = np.random.default_rng(1)
+    points = rng.uniform([-0.03, -0.05, 0.0], [0.03, 0.05, 0.12], (256, 3)) + np.array([0.4, 0.1, -0.08])
+    mask = np.ones(256, bool)
+    mask[200:] = False
+    points[200:] = 5.0  # padding far away must not move the bottom centre
+    pose = _hand_pose(rng, np.array([0.0, 0.4, -0.02]))
+    got = np.asarray(
+        place_encoding(jnp.asarray(points, jnp.float32), jnp.asarray(mask), jnp.asarray(pose, jnp.float32))
+    )
+    placed = points[:200] @ pose[:3, :3].T + pose[:3, 3]
+    lo, hi = placed.min(0), placed.max(0)
+    origin = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, lo[2]])
+    np.testing.assert_allclose(got[:200], placed - origin, atol=TOL)
+    np.testing.assert_allclose(got[200:], np.broadcast_to(placed[0] - origin, (56, 3)), atol=TOL)
+    assert abs(got[:200, 2].min()) < TOL  # the lowest valid point sits at z = 0
+
+
+def test_distinct_rows_and_min_points_gate():
+    rng = np.random.default_rng(2)
+    base = rng.normal(0, 0.01, (5, 3)).astype(np.float32)
+    few = np.asarray(jnp.asarray(base)[(jnp.arange(128) * 5) // 128])
+    assert int(distinct_rows(jnp.asarray(few))) == 5
+    many = rng.normal(0, 0.01, (128, 3)).astype(np.float32)
+    assert int(distinct_rows(jnp.asarray(many))) == len(np.unique(many, axis=0))
+    params = init_success(SuccessConfig.for_kind("grasp", **SMALL))
+    assert params.config.min_points == MIN_GRASP_POINTS
+    assert float(success_probability(params, jnp.asarray(few))) == 0.0
+    assert 0.0 < float(success_probability(params, jnp.asarray(many))) < 1.0
+
+
+def test_batched_equals_unbatched():
+    params = init_success(SuccessConfig.for_kind("place", num_points=64, **SMALL), seed=3)
+    inputs = jnp.asarray(np.random.default_rng(3).normal(0, 0.03, (5, 64, 3)), jnp.float32)
+    batched = np.asarray(jax.jit(predict)(params, inputs))
+    single = np.array([float(success_probability(params, x)) for x in inputs])
+    np.testing.assert_allclose(batched, single, rtol=1e-5, atol=1e-6)
+    assert batched.shape == (5,)
+
+
+def _toy_grasps(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Inputs whose label is whether the points span the closing width (an easy, learnable rule)."""
+    labels = rng.random(n) < 0.5
+    width = np.where(labels, 0.035, 0.008)
+    points = rng.normal(0, 1.0, (n, 128, 3)) * np.array([0.002, 1.0, 0.01])
+    points[:, :, 1] = rng.uniform(-1, 1, (n, 128)) * width[:, None]
+    return points.astype(np.float32), labels
+
+
+def test_tiny_training_lowers_the_loss():
+    from gpp.perception.training import TrainConfig
+
+    inputs, labels = _toy_grasps(np.random.default_rng(4), 96)
+    config = SuccessConfig.for_kind("grasp", **SMALL)
+    train = TrainConfig(steps=60, batch_size=16, steps_per_call=20, learning_rate=3e-3, warmup_steps=1)
+    params, info = train_success(config, train, inputs, labels, progress=None)
+    assert info["steps"] == 60 and len(info["loss"]) == 3
+    assert info["loss"][-1] < 0.8 * info["loss"][0]
+    p = np.asarray(predict(params, jnp.asarray(inputs)))
+    assert np.mean((p > 0.5) == labels) > 0.8
+
+
+def test_fit_temperature_recovers_a_known_temperature():
+    rng = np.random.default_rng(5)
+    true_logit = rng.normal(0, 2.0, 20000)
+    labels = rng.random(20000) < 1 / (1 + np.exp(-true_logit))
+    assert fit_temperature(3.0 * true_logit, labels) == pytest.approx(3.0, rel=0.08)
+
+
+def test_success_scores_on_known_predictions():
+    p = np.array([0.99, 0.97, 0.96, 0.2, 0.6, 0.1])
+    y = np.array([True, True, False, False, True, False])
+    s = success_scores(p, y, 0.95)
+    assert s["accuracy"] == pytest.approx(5 / 6)
+    assert s["precision_at_threshold"] == pytest.approx(2 / 3)
+    assert s["predicted_at_threshold"] == 3
+    assert s["auroc"] == pytest.approx(8 / 9)
+
+
+def test_checkpoint_round_trip_and_errors(tmp_path):
+    config = dataclasses.replace(SuccessConfig.for_kind("grasp", **SMALL), temperature=1.7)
+    params = init_success(config, seed=6)
+    save_success(tmp_path / "g", params, {"note": "test"})
+    fn, loaded = load_grasp_predictor(tmp_path / "g")
+    assert loaded.config == config
+    x = jnp.asarray(np.random.default_rng(6).normal(0, 0.01, (3, 128, 3)), jnp.float32)
+    np.testing.assert_allclose(np.asarray(fn(x)), np.asarray(predict(params, x)), rtol=1e-6)
+    with pytest.raises(GppError, match="config.json"):
+        load_success(tmp_path / "missing")
+    with pytest.raises(GppError, match="expected place"):
+        load_success(tmp_path / "g", "place")
+    other = init_success(
+        SuccessConfig.for_kind("grasp", encoder_widths1=(8, 8), encoder_widths2=(16, 32), head_widths=(32,))
+    )
+    save_success(tmp_path / "bad", other)
+    (tmp_path / "bad" / "config.json").write_text((tmp_path / "g" / "config.json").read_text())
+    with pytest.raises(GppError, match="params.msgpack"):
+        load_success(tmp_path / "bad")
+    (tmp_path / "g" / "params.msgpack").unlink()
+    with pytest.raises(GppError, match="params.msgpack"):
+        load_success(tmp_path / "g")
