@@ -1,0 +1,79 @@
+"""SP data: one pipeline scene gives consistent labelled samples; shards resume to the same data; errors."""
+
+import json
+
+import numpy as np
+import pytest
+
+from gpp.errors import GppError
+from gpp.geometry.gripper import DEFAULT_GRIPPER
+from gpp.perception.checkpoint import save_checkpoint
+from gpp.perception.completion import CompletionConfig, init_completer
+from gpp.perception.success_data import SPDataConfig, generate_sp_dataset, load_sp_dataset
+
+TINY_COMPLETER = CompletionConfig(
+    num_points_in=128,
+    num_points_out=128,
+    encoder_widths1=(8, 16),
+    encoder_widths2=(16, 32),
+    decoder_widths=(32,),
+    uncertainty_widths=(32,),
+)
+
+
+@pytest.fixture
+def completer_dir(tmp_path):
+    return str(save_checkpoint(tmp_path / "completer", init_completer(TINY_COMPLETER, 0), dtype="float32"))
+
+
+def test_load_errors_name_the_files(tmp_path):
+    with pytest.raises(GppError, match="dataset.json"):
+        load_sp_dataset(tmp_path)
+    (tmp_path / "dataset.json").write_text(json.dumps({"num_shards": 2}))
+    with pytest.raises(GppError, match="shard_00000.npz"):
+        load_sp_dataset(tmp_path)
+    with pytest.raises(GppError, match="no shards"):
+        load_sp_dataset(tmp_path, partial=True)
+    with pytest.raises(GppError, match="perception mode"):
+        SPDataConfig(perception="oracle")
+
+
+def test_missing_perception_weights_fail_early(tmp_path):
+    config = SPDataConfig(completer=str(tmp_path / "nowhere"), num_shards=1)
+    with pytest.raises(GppError, match="config.json"):
+        generate_sp_dataset(tmp_path / "data", config, progress=False)
+
+
+@pytest.mark.slow
+def test_pipeline_samples_are_consistent_and_resume(tmp_path, completer_dir):
+    config = SPDataConfig(
+        split="test1",
+        num_shards=2,
+        scenes_per_shard=1,
+        grasps_per_object=8,
+        places_per_object=1,
+        perception="gt_segmentation",
+        completer=completer_dir,
+    )
+    directory = generate_sp_dataset(tmp_path / "data", config, progress=False)
+    data = load_sp_dataset(directory)
+    n_grasp, n_place = len(data["grasp_label"]), len(data["place_label"])
+    assert n_place > 0
+    assert data["grasp_inputs"].shape == (n_grasp, 128, 3)
+    assert data["place_inputs"].shape == (n_place, TINY_COMPLETER.num_points_out, 3)
+    assert not np.any(data["grasp_label"] & ~data["grasp_antipodal"])  # success needs antipodal
+    half = np.asarray(DEFAULT_GRIPPER.closing_half_extents)
+    assert np.all(np.abs(data["grasp_inputs"]) <= half + 1e-5)
+    np.testing.assert_allclose(data["place_inputs"][:, :, 2].min(axis=1), 0.0, atol=1e-5)
+    assert set(data["place_category"]) <= {"boat", "bottle", "box", "car", "dinosaur", "mug", "wine_glass"}
+    # resumption: a deleted shard is regenerated identically, the kept one is not rewritten
+    kept = directory / "shard_00000.npz"
+    stamp = kept.stat().st_mtime_ns
+    (directory / "shard_00001.npz").unlink()
+    generate_sp_dataset(directory, config, progress=False)
+    again = load_sp_dataset(directory)
+    assert kept.stat().st_mtime_ns == stamp
+    for key in data:
+        np.testing.assert_array_equal(again[key], data[key])
+    with pytest.raises(GppError, match="another config"):
+        generate_sp_dataset(directory, SPDataConfig(split="test2", completer=completer_dir), progress=False)
