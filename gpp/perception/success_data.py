@@ -77,6 +77,16 @@ def _normals(points: jax.Array) -> jax.Array:
     return estimate_normals(points, jnp.ones(points.shape[0], bool))
 
 
+_OVERSAMPLE = 4  # grasps sampled per grasp kept (many sampled hands reach below the table)
+
+
+@jax.jit
+def _below_table(poses: jax.Array) -> jax.Array:
+    from gpp.geometry.collision import hand_below
+
+    return jax.vmap(lambda pose: hand_below(pose, frames.TABLE_Z))(poses)
+
+
 def _pad_poses(poses: np.ndarray, size: int) -> np.ndarray:
     out = np.tile(np.eye(4, dtype=np.float32), (size, 1, 1))
     out[: len(poses)] = poses
@@ -112,7 +122,8 @@ def scene_samples(
     """Labelled SP samples of one settled scene (gpp.sim.scenes.Scene).
 
     grasp_inputs (G, 128, 3) hand frame [m] (success.grasp_encoding of the completed cloud); grasp_count
-    (G,) completed points in the closing region; grasp_label (G,) the ground-truth grasp judge (exactly one
+    (G,) completed points in the closing region (grasps with the hand below the table are not kept: the
+    planner never executes them); grasp_label (G,) the ground-truth grasp judge (exactly one
     object in the hand, no hand collision with objects / fixtures / table, antipodal on the true shape; the
     arm is not checked: that is the planner's feasibility test); grasp_antipodal (G,). place_inputs (P,
     1024, 3) (success.place_encoding); place_label (P,) physics judge; place_geometric (P,) geometric judge
@@ -176,13 +187,17 @@ def scene_samples(
         points = np.asarray(obj.completion_points, np.float32)
         if config.grasps_per_object > 0:
             normals = np.asarray(_normals(points), np.float32)
-            grasps = sample_grasps(points, normals, config.grasps_per_object, rng)
-            g = len(grasps.world_from_hand)
+            # Only grasps the planner could execute: its feasibility test rejects hands below the table
+            # (the arm/IK tests are the planner's, not perception's). Oversample, keep the first n.
+            size = config.grasps_per_object
+            sampled = sample_grasps(points, normals, _OVERSAMPLE * size, rng).world_from_hand
+            above = ~np.asarray(_below_table(_pad_poses(sampled, _OVERSAMPLE * size)))[: len(sampled)]
+            hands = sampled[above][:size]
+            g = len(hands)
             if g:
-                size = config.grasps_per_object
                 # fixed shapes (poses padded with identities, judged and dropped): one compilation
-                judgement = judge_grasps(judge_clouds, _pad_poses(grasps.world_from_hand, size), fixtures)
-                inputs, count = _grasp_inputs(points, _pad_poses(grasps.world_from_hand, size))
+                judgement = judge_grasps(judge_clouds, _pad_poses(hands, size), fixtures)
+                inputs, count = _grasp_inputs(points, _pad_poses(hands, size))
                 out["grasp_inputs"].append(np.asarray(inputs)[:g])
                 out["grasp_count"].append(np.asarray(count, np.int32)[:g])
                 out["grasp_label"].append(np.asarray(judgement.success, bool)[:g])
