@@ -310,3 +310,83 @@ def sp_predictors(task: str = "packing") -> tuple[Callable, SuccessParams, Calla
     predictor is `(params, inputs (B, N, 3)) -> (B,)` as gpp.costs.sp expects."""
     models = sp_models(task)
     return models.grasp, models.grasp_params, models.place, models.place_params
+
+
+# ------------------------------------------------------------------------------------ host-side scoring
+
+CLOUD_POINTS = 1024  # the completion's size: clouds are resampled to it, as the SP networks were trained
+
+
+def _resampled(points: np.ndarray, seed: int) -> np.ndarray:
+    points = np.asarray(points, np.float32)
+    if len(points) == 0:
+        raise GppError("cannot score grasps or places on an empty cloud")
+    rng = np.random.default_rng(seed)
+    return points[np.sort(rng.choice(len(points), CLOUD_POINTS, replace=len(points) < CLOUD_POINTS))]
+
+
+@jax.jit
+def _cloud_grasp_inputs(points: jax.Array, poses: jax.Array) -> jax.Array:
+    mask = jnp.ones(points.shape[0], bool)
+    return jax.vmap(lambda pose: grasp_encoding(points, mask, pose)[0])(poses)
+
+
+@jax.jit
+def _cloud_place_inputs(points: jax.Array, poses: jax.Array) -> jax.Array:
+    mask = jnp.ones(points.shape[0], bool)
+    return jax.vmap(lambda pose: place_encoding(points, mask, pose))(poses)
+
+
+def score_cloud_grasps(
+    points: np.ndarray, world_from_hand: np.ndarray, params: SuccessParams | None = None, seed: int = 0
+) -> np.ndarray:
+    """Host: P(grasp succeeds) (G,) of (G, 4, 4) hand poses on a (N, 3) cloud [m] (same frame), the cloud
+    resampled to 1024 points first (seeded). params: default the shipped grasp network."""
+    params = params or load_success(default_sp_weights("grasp"), "grasp")
+    poses = np.asarray(world_from_hand, np.float32).reshape(-1, 4, 4)
+    if len(poses) == 0:
+        return np.zeros(0, np.float32)
+    inputs = np.asarray(_cloud_grasp_inputs(jnp.asarray(_resampled(points, seed)), jnp.asarray(poses)))
+    return batched(_predict_jit, params, inputs)
+
+
+def score_cloud_places(
+    points: np.ndarray, placed_from_cloud: np.ndarray, params: SuccessParams | None = None, seed: int = 0
+) -> np.ndarray:
+    """Host: P(place stable) (P,) of (P, 4, 4) placements of a (N, 3) cloud [m], resampled to the place
+    network's input size (seeded). params: default the shipped place network."""
+    params = params or load_success(default_sp_weights("place"), "place")
+    poses = np.asarray(placed_from_cloud, np.float32).reshape(-1, 4, 4)
+    if len(poses) == 0:
+        return np.zeros(0, np.float32)
+    cloud = _resampled(points, seed)[: params.config.num_points]
+    if len(cloud) != params.config.num_points:
+        raise GppError(
+            f"the place network takes {params.config.num_points} points, the cloud has {len(cloud)}"
+        )
+    inputs = np.asarray(_cloud_place_inputs(jnp.asarray(cloud), jnp.asarray(poses)))
+    return batched(_predict_jit, params, inputs, batch_size=64)
+
+
+def raw_grasp_candidates(points: np.ndarray, normals: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """Host: (n, 4, 4) candidate hand poses of the grasp sampler BEFORE its antipodal re-check and collision
+    rejection (pairs passing the cone pre-filter, random turn about y and offset along z), so that SP
+    predictions can be inspected on failing candidates too. Empty when the cloud has no antipodal pair."""
+    from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, antipodal_pairs, hand_poses_from_pairs
+
+    rng = np.random.default_rng(seed)
+    points = np.asarray(points, np.float64)
+    config = DEFAULT_GRASP_SAMPLER
+    subset = np.arange(len(points))
+    if len(points) > config.max_pair_points:
+        subset = np.sort(rng.choice(len(points), config.max_pair_points, replace=False))
+    pairs = antipodal_pairs(
+        points[subset], normals[subset], config.antipodal.cos_theta, config.antipodal.gripper.max_width
+    )
+    if len(pairs) == 0 or n <= 0:
+        return np.zeros((0, 4, 4))
+    chosen = subset[pairs[rng.integers(0, len(pairs), n)]]
+    half_depth = config.antipodal.half_extents[2]
+    return hand_poses_from_pairs(
+        points, chosen, rng.uniform(0.0, 2.0 * np.pi, n), rng.uniform(-half_depth, half_depth, n)
+    )

@@ -1,6 +1,7 @@
 """Recipes of the SP networks: data (train, a held-out val of the train split for calibration, test1,
 test2), the two networks' sizes and schedules, and the run that generates, trains, calibrates, saves and
-evaluates. "tiny" is the CPU configuration of the tests; "full" is the GPU job (train/sp_gpu_job.sh)."""
+evaluates. "tiny" is the CPU configuration of the tests; "full" is the GPU job (train/sp_gpu_job.sh); "cpu" is
+the smaller fallback trained on a CPU."""
 
 from __future__ import annotations
 
@@ -81,7 +82,25 @@ def _full() -> SPRecipe:
     return SPRecipe(name="full")
 
 
-RECIPES = {"tiny": _tiny, "full": _full}
+def _cpu() -> SPRecipe:
+    """The fallback when no GPU call is possible: fewer scenes and narrower networks, one CPU process."""
+    narrow = {"encoder_widths1": (64, 128), "encoder_widths2": (256, 256), "head_widths": (256, 256)}
+    return SPRecipe(
+        name="cpu",
+        shards=(64, 8, 12, 12),
+        scenes_per_shard=1,
+        grasp_model=SuccessConfig.for_kind("grasp", **narrow),
+        place_model=SuccessConfig.for_kind("place", **narrow),
+        grasp_train=TrainConfig(
+            steps=2000, batch_size=32, steps_per_call=100, learning_rate=1e-3, warmup_steps=100
+        ),
+        place_train=TrainConfig(
+            steps=800, batch_size=16, steps_per_call=100, learning_rate=1e-3, warmup_steps=50
+        ),
+    )
+
+
+RECIPES = {"tiny": _tiny, "full": _full, "cpu": _cpu}
 
 
 def get_recipe(name: str, **overrides) -> SPRecipe:
