@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import math
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -39,6 +40,7 @@ from gpp.transforms import np_apply, np_invert
 PERCEPTION_MODES = ("gt", "gt_seg", "full", "gt_seg_no_comp")  # names of gpp.evaluation.paper_tables
 EXECUTION_MODES = ("plan", "first")
 TASK_NAMES = ("canonical", "packing", "bottles", "blocks")
+TASK_WEIGHTED = ("packing", "blocks")  # tasks whose goal costs differ: w4 = 1 ("step and task costs")
 
 
 def perception_mode(name: str) -> str:
@@ -77,6 +79,7 @@ class EpisodeConfig:
     cloud_points: int = 1024  # points per perceived object handed to the planner (the completion size)
     min_segment_points: int = 20  # objects with fewer observed points are not perceived
     reachability_grasps: int = 50  # packing: grasps per object for the goal filter (0: no filter)
+    task_weight: float | None = None  # w4 of Eq. 6; None: 1 for packing and blocks (paper Sec. VI-B), else 0
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -106,6 +109,7 @@ class EpisodeConfig:
         out = dataclasses.asdict(self)
         out["split"] = f"objects:{self.objects_dir}" if self.objects_dir is not None else self.split
         out.pop("objects_dir")
+        out["task_weight"] = self.goal_weight()
         out["seed"] = int(seed)
         return out
 
@@ -130,6 +134,12 @@ class EpisodeConfig:
 
     def cycles(self) -> int:
         return self.max_cycles or self.task_config().max_cycles
+
+    def goal_weight(self) -> float:
+        """w4: the weight of the goal's task cost (packing height in cm, block rank) in the regrasp cost."""
+        if self.task_weight is not None:
+            return float(self.task_weight)
+        return 1.0 if self.task in TASK_WEIGHTED else 0.0
 
 
 def episode_seed(seed: int, episode: int) -> int:
@@ -171,27 +181,19 @@ def load_perception(config: EpisodeConfig) -> tuple[Any, Any]:
     return loaded["completion"], segmenter
 
 
-SP_WEIGHTS = ("sp_grasp", "sp_place")  # assets/weights/<kind>/<task or default>/ (issue 7)
-
-
 def load_sp(config: EpisodeConfig) -> Any:
-    """The SP success networks for the "sp" cost (None for other costs); GppError naming the missing file."""
+    """The SP success networks (gpp.perception.success.sp_models) for the "sp" cost, None for other costs;
+    GppError naming the missing file when the shipped weights are not there."""
     if config.cost != "sp":
         return None
-    from gpp.perception.checkpoint import default_weights
+    from gpp.perception.success import KINDS, default_sp_weights, sp_models
 
-    for kind in SP_WEIGHTS:
-        path = default_weights(kind, config.task)
+    for kind in KINDS:
+        path = default_sp_weights(kind, config.task)
         for name in ("config.json", "params.msgpack"):
             if not (path / name).is_file():
-                raise _missing(path / name, f"the SP success networks of the 'sp' cost ({kind})")
-    try:
-        from gpp.costs.sp_networks import load_sp_models  # type: ignore[import-not-found]
-    except ModuleNotFoundError:
-        raise GppError(
-            "the SP weights are present but no loader is installed (gpp.costs.sp_networks.load_sp_models)"
-        ) from None
-    return load_sp_models(config.task)
+                raise _missing(path / name, f"the SP {kind} success network weights of the 'sp' cost")
+    return sp_models(config.task)
 
 
 def task_cost_config(task_config: Any) -> Any:
@@ -283,6 +285,7 @@ def _components(config: EpisodeConfig, sp: Any) -> Any:
         cost_config=cost_config,
         grasp_sampler=dataclasses.replace(GraspSamplerConfig(), antipodal=cost_config.antipodal),
         motion_planning=config.motion_planning,
+        task_weight=config.goal_weight(),
     )
     components = default_components(config.cost, options, sp=sp)
     collision = task_collision_config(config.task)
@@ -643,7 +646,8 @@ class _Runner:
             )
             rng = np.random.default_rng([ep.seed, 3, ep.cycle])
             clouds = [o.cloud.astype(np.float64) for o in cycle.objects]
-            cycle.goals = self.task.plan_goals(clouds, cycle.obstacles, state, rng, self.task_config)
+            goals = self.task.plan_goals(clouds, cycle.obstacles, state, rng, self.task_config)
+            cycle.goals = pad_goals(goals, getattr(self.task_config, "goals_per_object", GOAL_BUCKET))
 
     def _reachability(self, ep: _Episode, cycle: _Cycle) -> Callable:
         from gpp.tasks.reachability import grasp_reachability_filter, robot_feasibility, sample_object_grasps
@@ -721,8 +725,6 @@ class _Runner:
     def _pick_and_place(self, ep: _Episode, cycle: _Cycle) -> tuple[int, bool] | None:
         """Judge the next grasp; on success move the object to its release pose. Returns (object, temporary)
         or None after a grasp failure (execution of this plan stops)."""
-        from gpp.geometry.judges import judge_grasps
-
         plan = cycle.plan
         assert plan is not None
         pick, place = plan.steps[2 * cycle.pair], plan.steps[2 * cycle.pair + 1]
@@ -732,12 +734,8 @@ class _Runner:
             for pose, pts, nrm in zip(poses, ep.gt_points, ep.gt_normals, strict=True)
         ]
         arm_ok = self._arm_ok(pick.q, clouds, cycle.fixture_points, pick.world_from_hand)
-        judgement = judge_grasps(
-            clouds,
-            pick.world_from_hand[None],
-            cycle.fixture_points,
-            np.array([arm_ok]),
-            config=self.cost_config.antipodal,
+        judgement = _judge_grasp(
+            clouds, pick.world_from_hand, cycle.fixture_points, arm_ok, self.cost_config.antipodal
         )
         success = bool(np.asarray(judgement.success)[0])
         cycle.grasp_success.append(success)
@@ -929,6 +927,61 @@ _NORMALS = jax.jit(_normals_kernel)
 def _completion_normals(points: np.ndarray) -> np.ndarray:
     """(N, 3) outward normals of a completed cloud (k-NN PCA oriented away from its centroid)."""
     return np.asarray(_NORMALS(np.asarray(points, np.float32)), np.float64)
+
+
+GOAL_BUCKET = 8  # goals per object are padded to a multiple of this (packing: goals_per_object)
+
+
+def pad_goals(goals: Sequence[Any], multiple: int) -> list[Any]:
+    """Goals with each object's goals repeated cyclically up to a multiple of `multiple`.
+
+    The regrasp graph has one column per goal, so objects with the same padded goal count share the
+    feasibility kernel's compilation; a repeated goal has the same pose and cost, so plans do not change.
+    """
+    out = list(goals)
+    for index in dict.fromkeys(g.object_index for g in goals):
+        mine = [g for g in goals if g.object_index == index]
+        extra = -len(mine) % max(1, multiple)
+        out += [mine[k % len(mine)] for k in range(extra)]
+    return out
+
+
+def _bucket(n: int, multiple: int) -> int:
+    return max(multiple, int(math.ceil(n / multiple)) * multiple)
+
+
+def _judge_grasp(
+    clouds: Sequence[tuple[np.ndarray, np.ndarray]],
+    world_from_hand: np.ndarray,
+    obstacles: np.ndarray,
+    arm_ok: bool,
+    config: Any,
+) -> Any:
+    """`gpp.geometry.judges.judge_grasps` of one grasp, with the clouds padded to bucketed sizes so that
+    episodes with different ground-truth cloud sizes share one compilation (the public wrapper pads to the
+    largest cloud, which recompiles for nearly every scene)."""
+    from gpp.geometry.cloud import pad_cloud
+    from gpp.geometry.judges import _judge_batch
+
+    size = _bucket(max(len(p) for p, _ in clouds), 1024)
+    padded = [pad_cloud(np.asarray(p, np.float32), size, np.asarray(n, np.float32)) for p, n in clouds]
+    points = np.stack([p for p, _, _ in padded])
+    mask = np.stack([m for _, m, _ in padded])
+    normals = np.stack([n for _, _, n in padded])
+    obstacles = np.asarray(obstacles, np.float32).reshape(-1, 3)
+    obstacle_points, obstacle_mask = pad_cloud(obstacles, _bucket(len(obstacles), 512))
+    judgement = _judge_batch(
+        points,
+        normals,
+        mask,
+        obstacle_points,
+        obstacle_mask,
+        np.asarray(world_from_hand, np.float32).reshape(1, 4, 4),
+        np.array([arm_ok]),
+        float(frames.TABLE_Z),
+        config,
+    )
+    return jax.tree.map(np.asarray, judgement)
 
 
 _RELEASE_CLEARANCE = 0.0005  # m, gap under a released object so physics starts without penetration

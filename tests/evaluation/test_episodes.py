@@ -189,3 +189,15 @@ def test_cli_runs_a_tiny_configuration_and_writes_the_report(tmp_path, capsys):
     assert len(ResultsLog(results).episodes()) == 1
     assert cli.main(["eval", "--out", str(out), "--perception", "telepathy"]) != 0
     assert "gt-seg-no-comp" in capsys.readouterr().err
+
+
+def test_pad_goals_repeats_each_objects_goals_to_the_bucket():
+    from gpp.tasks import Goal
+
+    goals = [Goal(np.eye(4), float(k), k % 2) for k in range(5)]  # object 0: 3 goals, object 1: 2
+    padded = ep.pad_goals(goals, 4)
+    assert padded[:5] == goals
+    counts = [sum(g.object_index == i for g in padded) for i in (0, 1)]
+    assert counts == [4, 4]
+    assert {g.cost for g in padded if g.object_index == 0} == {0.0, 2.0, 4.0}
+    assert ep.pad_goals(goals, 1) == goals
