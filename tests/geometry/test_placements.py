@@ -43,9 +43,15 @@ def test_box_tilted_30_degrees_on_an_edge_is_unstable_under_both_judges():
     place = lambda pose: points @ pose[:3, :3].T + pose[:3, 3]  # noqa: E731
     assert not is_stable_geometric(place(tilted), table_z=0.0)
     assert is_stable_geometric(place(flat), table_z=0.0)
-    judged = judge_placements_physics([obj], [np.stack([flat, tilted])], table_z=0.0)[0]
+    cylinder = to_model_frame(trimesh.creation.cylinder(radius=0.03, height=0.08, sections=16))
+    upright = ObjectModel("cylinder", "custom", cylinder, convex_parts=(cylinder,))
+    # one batched rollout over two objects and three placements
+    judged, standing = judge_placements_physics(
+        [obj, upright], [np.stack([flat, tilted]), flat[None]], table_z=0.0
+    )
     assert judged.stable.tolist() == [True, False]
     assert judged.rotation[1] > np.radians(20.0), "the tilted box falls onto a face"
+    assert standing.stable.tolist() == [True] and standing.translation[0] < 0.005
 
 
 def test_temporary_places_rest_on_the_table_at_the_temporary_position(box):
