@@ -56,12 +56,14 @@ class PackingConfig(TaskConfig):
     # Arrangement planner (ours where the paper is silent).
     heightmap_cell: float = 0.005  # m, heightmap resolution (the reference code's 5 mm collision cubes)
     wall_margin: float = 0.005  # m, clearance kept from the inner walls; reference code (collision cube size)
+    wall_band: float = 0.002  # m, obstacle points this close to an inner wall are the wall, not contents
     candidates_per_object: int = 64  # placements sampled per object and call
     goals_per_object: int = 5  # best placements returned per object
     max_goals: int = 30  # goals returned in all
     lookahead: bool = True  # score by the greedy final height (reference code) instead of the next height
     rollout_samples: int = 8  # placements tried per remaining object in a lookahead rollout
     rollout_points: int = 256  # cloud points used in lookahead rollouts (subsampled for speed)
+    filter_chunk: int = 8  # candidates passed to TaskState.goal_filter at a time, cheapest first
 
 
 def default_config() -> PackingConfig:
@@ -93,23 +95,24 @@ def _cells(points_xy: np.ndarray, config: PackingConfig) -> tuple[np.ndarray, np
     return ix, iy
 
 
-def inside_box_xy(points: np.ndarray, config: PackingConfig) -> np.ndarray:
-    """(N,) whether each (N, 3) world point lies over the box interior (x, y only)."""
+def inside_box_xy(points: np.ndarray, config: PackingConfig, inset: float = 0.0) -> np.ndarray:
+    """(N,) whether each (N, 3) world point lies over the box interior shrunk by `inset` [m] (x, y only)."""
     lower, upper = box_bounds(config)
     xy = np.asarray(points)[..., :2]
-    return np.all((xy > lower) & (xy < upper), axis=-1)
+    return np.all((xy > lower + inset) & (xy < upper - inset), axis=-1)
 
 
 def heightmap(points: np.ndarray, config: PackingConfig) -> np.ndarray:
     """(nx, ny) height [m, world z] of the highest content over each cell of the box interior.
 
-    points: (M, 3) world frame; only points over the interior and above the floor count. Empty cells are the
-    floor. The map is dilated by one cell so that sparse clouds leave no holes to sink into.
+    points: (M, 3) world frame; only points over the interior (more than `wall_band` from the inner walls,
+    whose own points would otherwise raise the border to the rim) and above the floor count. Empty cells are
+    the floor. The map is dilated by one cell so that sparse clouds leave no holes to sink into.
     """
     nx, ny = _grid_shape(config)
     heights = np.full((nx, ny), config.box_floor_z)
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    points = points[inside_box_xy(points, config) & (points[:, 2] > config.box_floor_z)]
+    points = points[inside_box_xy(points, config, config.wall_band) & (points[:, 2] > config.box_floor_z)]
     return add_to_heightmap(heights, points, config)
 
 
@@ -254,8 +257,9 @@ def plan_goals(
     completed_clouds: n clouds (N_i, 3), world frame [m]; clouds whose mean lies over the box interior count
         as packed already: they get no goal and join the contents.
     obstacles: (M, 3) world points; those over the box interior form the contents the goals are lowered onto.
-    state.goal_filter, if set, drops candidate placements before scoring (the issue's "kept only if some
-    sampled grasp reaches them"). Returns up to config.max_goals goals (config.goals_per_object per object),
+    state.goal_filter, if set, must accept a goal before it is returned (the issue's "kept only if some
+    sampled grasp reaches them"); candidates are offered to it cheapest first, `filter_chunk` at a time.
+    Returns up to config.max_goals goals (config.goals_per_object per object),
     cost = estimated packing height [cm] above the box floor.
     """
     config = config or default_config()
@@ -280,9 +284,6 @@ def plan_goals(
         displacements, tops = sample_placements(
             clouds[index], heights, config.candidates_per_object, rng, config, downs[index]
         )
-        frame = state.frame(index)
-        kept = state.keep(index, displacements @ frame)
-        displacements, tops = displacements[kept], tops[kept]
         if len(tops) == 0:
             continue
         finals = np.maximum(tops, current_top)
@@ -294,8 +295,21 @@ def plan_goals(
             after = _add_to_heightmaps(np.broadcast_to(heights, (len(tops), *heights.shape)), moved, config)
             finals = np.maximum(finals, _greedy_final_heights(after, others, rng, config))
         costs_cm = 100.0 * (finals - config.box_floor_z)
-        order = np.lexsort((tops, costs_cm))[: config.goals_per_object]
-        goals += [Goal(displacements[k] @ frame, float(costs_cm[k]), index) for k in order]
+        frame = state.frame(index)
+        order = np.lexsort((tops, costs_cm))
+        if state.goal_filter is None:
+            chosen = order[: config.goals_per_object]
+        else:
+            # Cheapest first, a chunk at a time, until enough pass: the filter (robot IK and collision for
+            # every grasp) is the expensive part, and the best few placements usually suffice.
+            picked: list[int] = []
+            for start in range(0, len(order), config.filter_chunk):
+                chunk = order[start : start + config.filter_chunk]
+                picked += [int(k) for k in chunk[state.keep(index, displacements[chunk] @ frame)]]
+                if len(picked) >= config.goals_per_object:
+                    break
+            chosen = picked[: config.goals_per_object]
+        goals += [Goal(displacements[k] @ frame, float(costs_cm[k]), index) for k in chosen]
     return sort_goals(goals)[: config.max_goals]
 
 

@@ -39,21 +39,34 @@ def robot_feasibility(
     import jax.numpy as jnp
 
     from gpp.robot import HOME_Q, feasibility_matrix, make_obstacles
+    from gpp.robot.collision import FAR_AWAY
 
     cloud_list = [obstacles] if isinstance(obstacles, np.ndarray) else list(obstacles)
-    voxels = jnp.asarray(make_obstacles(cloud_list))
+    voxels = make_obstacles(cloud_list)
+    # Power-of-two obstacle counts too: scenes and cycles then share compiled kernels.
+    padding = np.full((_bucket(len(voxels), 256) - len(voxels), 3), FAR_AWAY, np.float32)
+    voxels = jnp.asarray(np.concatenate([voxels, padding]))
     reference = jnp.asarray(HOME_Q if q_reference is None else q_reference, dtype=jnp.float32)
 
     def feasible(obj_from_hand: np.ndarray, world_from_obj: np.ndarray) -> np.ndarray:
-        ok, _ = feasibility_matrix(
-            jnp.asarray(obj_from_hand, jnp.float32),
-            jnp.asarray(world_from_obj, jnp.float32),
-            voxels,
-            reference,
-        )
-        return np.asarray(ok)
+        # Pad both axes to power-of-two buckets so that the jitted matrix compiles for few shapes only.
+        g, p = len(obj_from_hand), len(world_from_obj)
+        hands = _pad(np.asarray(obj_from_hand, np.float32), _bucket(g))
+        poses = _pad(np.asarray(world_from_obj, np.float32), _bucket(p))
+        ok, _ = feasibility_matrix(jnp.asarray(hands), jnp.asarray(poses), voxels, reference)
+        return np.asarray(ok)[:g, :p]
 
     return feasible
+
+
+def _bucket(n: int, smallest: int = 8) -> int:
+    """The power of two >= n (at least `smallest`)."""
+    return max(smallest, 1 << max(0, int(n) - 1).bit_length())
+
+
+def _pad(poses: np.ndarray, n: int) -> np.ndarray:
+    """(k, 4, 4) -> (n, 4, 4), repeating the first pose (its results are cut off)."""
+    return np.concatenate([poses, np.repeat(poses[:1], n - len(poses), axis=0)]) if n > len(poses) else poses
 
 
 def sample_object_grasps(

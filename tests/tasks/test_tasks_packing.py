@@ -144,3 +144,23 @@ def test_goal_filter_keeps_only_reachable_placements(rng: np.random.Generator) -
     goals = packing.plan_goals(clouds, None, state, rng, CONFIG)
     assert goals and {g.object_index for g in goals} == {0}
     assert all(g.world_from_obj[0, 3] > CONFIG.box_xy[0] for g in goals)
+
+
+def test_wall_points_are_not_contents(rng: np.random.Generator) -> None:
+    # The sensor sees the inner faces of the walls; points a hair inside must not raise the border cells.
+    lower, upper = packing.box_bounds(CONFIG)
+    zs = np.linspace(CONFIG.box_floor_z, CONFIG.box_floor_z + 0.15, 30)
+    along = np.linspace(lower[0], upper[0], 60)
+    inset = 1e-5
+    walls = []
+    for z in zs:
+        walls += [[x, lower[1] + inset, z] for x in along] + [[x, upper[1] - inset, z] for x in along]
+        walls += [[lower[0] + inset, y, z] for y in along] + [[upper[0] - inset, y, z] for y in along]
+    clouds = _clouds(rng, 2)
+    config = dataclasses.replace(CONFIG, goals_per_object=24)
+    goals = packing.plan_goals(clouds, np.array(walls), TaskState(), rng, config)
+    near_wall = 0
+    for moved in _goal_clouds(goals, clouds):
+        assert moved[:, 2].min() == pytest.approx(CONFIG.box_floor_z, abs=1e-9)  # on the floor, not the rim
+        near_wall += bool(np.min(np.concatenate([moved[:, :2] - lower, upper - moved[:, :2]])) < 0.01)
+    assert near_wall > 0  # some goals were within the border cells the wall points would have raised
