@@ -2,12 +2,13 @@
 
 import jax
 import numpy as np
-from conftest import pose_from_axes
 
 from gpp.geometry.antipodal import BLOCKS_ANTIPODAL, DEFAULT_ANTIPODAL, antipodal_batch, antipodal_test
 from gpp.geometry.grasps import antipodal_pairs, hand_poses_from_pairs
 from gpp.geometry.reference import np_antipodal
 from gpp.transforms import np_pose, np_random_rotation
+
+from .geometry_shapes import pose_from_axes
 
 MISMATCH_TOLERANCE = 0  # the kernel keeps 32 contacts per finger; these clouds never have more
 

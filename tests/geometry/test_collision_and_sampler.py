@@ -2,7 +2,6 @@
 
 import jax
 import numpy as np
-from conftest import pose_from_axes
 
 from gpp.geometry.antipodal import DEFAULT_ANTIPODAL
 from gpp.geometry.cloud import voxel_downsample
@@ -10,6 +9,8 @@ from gpp.geometry.collision import hand_below, hand_collides, hand_collides_batc
 from gpp.geometry.grasps import antipodal_pairs, sample_grasps
 from gpp.geometry.reference import np_antipodal, np_hand_collides
 from gpp.transforms import np_pose, np_random_rotation
+
+from .geometry_shapes import pose_from_axes
 
 
 def test_collision_kernel_matches_numpy_loop(box):

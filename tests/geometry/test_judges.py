@@ -1,9 +1,10 @@
 """Ground-truth grasp judge: one object, antipodal, no collision, arm mask."""
 
 import numpy as np
-from conftest import box_cloud, pose_from_axes
 
 from gpp.geometry.judges import judge_grasps
+
+from .geometry_shapes import box_cloud, pose_from_axes
 
 
 def _shifted(cloud, offset):
