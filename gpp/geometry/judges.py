@@ -16,9 +16,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from gpp import frames
-from gpp.geometry.antipodal import DEFAULT_ANTIPODAL, AntipodalConfig, _inside, antipodal_test, hand_columns
+from gpp.geometry.antipodal import AntipodalConfig, _inside, antipodal_test, hand_columns
 from gpp.geometry.cloud import pad_cloud
 from gpp.geometry.collision import hand_below, hand_collides
+
+# Ground-truth clouds are dense (2 mm voxels): a flat contact patch can hold ~200 points within 1 mm of
+# the finger, so the judge keeps more contacts per finger than the planner's kernels (32).
+JUDGE_ANTIPODAL = AntipodalConfig(max_contacts_per_side=96)
 
 
 class GraspJudgement(NamedTuple):
@@ -42,7 +46,7 @@ def judge_grasp(
     world_from_hand: jnp.ndarray,
     arm_ok: jnp.ndarray,
     table_z: float = frames.TABLE_Z,
-    config: AntipodalConfig = DEFAULT_ANTIPODAL,
+    config: AntipodalConfig = JUDGE_ANTIPODAL,
 ) -> GraspJudgement:
     """Judge one grasp against the ground truth (pure JAX).
 
@@ -89,7 +93,7 @@ def judge_grasps(
     obstacles: np.ndarray | None = None,
     arm_ok: np.ndarray | None = None,
     table_z: float = frames.TABLE_Z,
-    config: AntipodalConfig = DEFAULT_ANTIPODAL,
+    config: AntipodalConfig = JUDGE_ANTIPODAL,
 ) -> GraspJudgement:
     """Host wrapper: pad the per-object (points (N_i, 3), normals (N_i, 3)) world-frame clouds and judge
     (G, 4, 4) grasps in one jitted batch. obstacles: (Q, 3) extra scene points; arm_ok: (G,) bool."""
