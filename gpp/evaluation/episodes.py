@@ -375,7 +375,7 @@ class RunOptions:
     png_dir: str | None = None
     physics_backend: str = "auto"
     sensor_backend: str = "auto"
-    show_progress: bool = False
+    show_progress: bool = True
 
     def __post_init__(self) -> None:
         if self.batch < 1:
@@ -532,7 +532,14 @@ class _Runner:
         from gpp.sim.scenes import scene_world
 
         seed = episode_seed(self.seed, index)
-        scene = make_scenes(self.config.task, self.config.source, 1, seed, self.scene_config)[0]
+        for attempt in range(1, 4):
+            try:
+                scene = make_scenes(self.config.task, self.config.source, 1, seed, self.scene_config)[0]
+                break
+            except RuntimeError:  # the drop never came to rest: draw another scene, deterministically
+                if attempt == 3:
+                    raise
+                seed = episode_seed(self.seed * 1000 + attempt, index)
         world, qpos = scene_world(scene, self.world_config)
         clouds = [ground_truth_cloud(obj) for obj in scene.objects]
         return _Episode(
@@ -829,7 +836,9 @@ class _Runner:
                 plan_found=found,
                 plan_length=plan.n_steps if found else None,
                 planning_time_s=cycle.planning_time_s,
-                place_executed=found and cycle.reached_goal and all(cycle.grasp_success),
+                place_executed=found
+                and all(cycle.grasp_success)
+                and (cycle.reached_goal or (self.config.execution == "first" and bool(cycle.grasp_success))),
                 grasp_success=cycle.grasp_success,
                 grasp_antipodal=cycle.grasp_antipodal,
                 temp_place_stable_geometric=cycle.temp_geometric,
