@@ -20,7 +20,7 @@ import numpy as np
 from flax import nnx, serialization, struct
 
 from gpp.errors import GppError, unknown_name
-from gpp.geometry.antipodal import _inside, hand_columns
+from gpp.geometry.antipodal import hand_columns
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
 from gpp.perception.checkpoint import WEIGHTS_DIR, _config_from_json, _config_to_json, _flatten
 from gpp.perception.pointnet import PCNEncoder, SharedMLP
@@ -99,6 +99,17 @@ def init_success(config: SuccessConfig, seed: int = 0) -> SuccessParams:
 # ------------------------------------------------------------------------------------------- encodings
 
 
+def _in_box(
+    cols: tuple[jax.Array, jax.Array, jax.Array], half_extents: tuple[float, float, float]
+) -> jax.Array:
+    """(N,) bool: hand-frame columns (x, y, z) inside the closed box of half extents (the closing region)."""
+    return (
+        (jnp.abs(cols[0]) <= half_extents[0])
+        & (jnp.abs(cols[1]) <= half_extents[1])
+        & (jnp.abs(cols[2]) <= half_extents[2])
+    )
+
+
 def grasp_encoding(
     points: jax.Array,
     mask: jax.Array,
@@ -114,7 +125,7 @@ def grasp_encoding(
     Zeros when the closing region is empty. count: () int32 number of inside points.
     """
     cols = hand_columns(world_from_hand, points)
-    inside = mask & _inside(cols, gripper.closing_half_extents)
+    inside = mask & _in_box(cols, gripper.closing_half_extents)
     count = jnp.sum(inside.astype(jnp.int32))
     order = jnp.nonzero(inside, size=points.shape[0], fill_value=0)[0]
     rank = (jnp.arange(num_points) * jnp.maximum(count, 1)) // num_points
