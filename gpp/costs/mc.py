@@ -26,7 +26,7 @@ from gpp.costs.inputs import ObjectCloud, Uncertainties
 from gpp.geometry.antipodal import (
     DEFAULT_ANTIPODAL,
     AntipodalConfig,
-    _inside,
+    columns_in_region,
     contacts_and_pairs,
     hand_columns,
 )
@@ -169,8 +169,8 @@ def _rank_pools(
     ln = hand_columns(pose, jnp.take(cloud.normals, left_wide, axis=0, mode="clip"), translate=False)
     rp = hand_columns(pose, jnp.take(cloud.points, right_wide, axis=0, mode="clip"))
     rn = hand_columns(pose, jnp.take(cloud.normals, right_wide, axis=0, mode="clip"), translate=False)
-    lm = jnp.take(cloud.mask, left_wide, mode="clip") & _inside(lp, antipodal.half_extents)
-    rm = jnp.take(cloud.mask, right_wide, mode="clip") & _inside(rp, antipodal.half_extents)
+    lm = jnp.take(cloud.mask, left_wide, mode="clip") & columns_in_region(lp, antipodal.half_extents)
+    rm = jnp.take(cloud.mask, right_wide, mode="clip") & columns_in_region(rp, antipodal.half_extents)
     left_contact = lm & (lp[1] <= y_min + antipodal.contact_width)
     right_contact = rm & (rp[1] >= y_max - antipodal.contact_width)
     d = [a[:, None] - b[None, :] for a, b in zip(lp, rp, strict=False)]
@@ -205,7 +205,7 @@ def mc_grasp_counts(
         # Candidates: the points near the region and near its extreme y planes, where contacts form (the
         # interior between the fingers cannot become a contact and would crowd a fixed-size set); the pool
         # of each finger is the K points nearest its contact plane.
-        inside = cloud.mask & _inside(cols, antipodal.half_extents)
+        inside = cloud.mask & columns_in_region(cols, antipodal.half_extents)
         y_min = jnp.min(jnp.where(inside, cols[1], _FAR))
         y_max = jnp.max(jnp.where(inside, cols[1], -_FAR))
         box = jnp.sqrt(_box_distance(cols, antipodal.half_extents))
@@ -227,7 +227,7 @@ def mc_grasp_counts(
 
         def per_sample(cp, cm, lp, ln, lm, rp, rn, rm):
             ccols = hand_columns(pose, cp)
-            inside = cm & _inside(ccols, antipodal.half_extents)
+            inside = cm & columns_in_region(ccols, antipodal.half_extents)
             y_min = jnp.min(jnp.where(inside, ccols[1], _FAR))
             y_max = jnp.max(jnp.where(inside, ccols[1], -_FAR))
             left = (hand_columns(pose, lp), hand_columns(pose, ln, translate=False), lm)

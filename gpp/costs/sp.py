@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from gpp.costs.inputs import ObjectCloud
-from gpp.geometry.antipodal import _inside, hand_columns
+from gpp.geometry.antipodal import columns_in_region, hand_columns
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
 
 Predictor = Callable[[Any, jnp.ndarray], jnp.ndarray]
@@ -43,7 +43,7 @@ def grasp_input(
     """(128, 3) hand-frame points of the cloud inside the closing region of one grasp, in index order and
     repeated cyclically to fill 128 rows; zeros when the region is empty."""
     cols = hand_columns(world_from_hand, cloud.points)
-    inside = cloud.mask & _inside(cols, gripper.closing_half_extents)
+    inside = cloud.mask & columns_in_region(cols, gripper.closing_half_extents)
     count = jnp.sum(inside)
     idx = jnp.nonzero(inside, size=cloud.points.shape[0], fill_value=0)[0]
     rows = jnp.take(idx, jnp.arange(GRASP_INPUT_POINTS) % jnp.maximum(count, 1), mode="clip")

@@ -69,12 +69,6 @@ def in_closing_region(points_hand: jnp.ndarray, half_extents: tuple[float, float
     return jnp.all(jnp.abs(points_hand) <= jnp.asarray(half_extents, points_hand.dtype), axis=-1)
 
 
-def to_hand(world_from_hand: jnp.ndarray, points: jnp.ndarray, normals: jnp.ndarray):
-    """Map (N, 3) points and normals from the cloud's frame into the hand frame of `world_from_hand`."""
-    rotation, translation = world_from_hand[:3, :3], world_from_hand[:3, 3]
-    return (points - translation) @ rotation, normals @ rotation
-
-
 def hand_columns(world_from_hand: jnp.ndarray, points: jnp.ndarray, translate: bool = True):
     """(N, 3) -> three (N,) hand-frame coordinate columns (x, y, z).
 
@@ -90,7 +84,8 @@ def hand_columns(world_from_hand: jnp.ndarray, points: jnp.ndarray, translate: b
     return tuple(px * r[0, j] + py * r[1, j] + pz * r[2, j] for j in range(3))
 
 
-def _inside(cols, half_extents) -> jnp.ndarray:
+def columns_in_region(cols, half_extents) -> jnp.ndarray:
+    """Hand-frame columns (x, y, z), each (...,), -> bool (...,): inside the closed box of half extents."""
     hx, hy, hz = half_extents
     x, y, z = cols
     return (jnp.abs(x) <= hx) & (jnp.abs(y) <= hy) & (jnp.abs(z) <= hz)
@@ -149,8 +144,12 @@ def contacts_and_pairs(left, right, y_min, y_max, config: AntipodalConfig):
     pool entries).
     """
     (lcols, lncols, lmask), (rcols, rncols, rmask) = left, right
-    left_ok = lmask & _inside(lcols, config.half_extents) & (lcols[1] <= y_min + config.contact_width)
-    right_ok = rmask & _inside(rcols, config.half_extents) & (rcols[1] >= y_max - config.contact_width)
+    left_ok = (
+        lmask & columns_in_region(lcols, config.half_extents) & (lcols[1] <= y_min + config.contact_width)
+    )
+    right_ok = (
+        rmask & columns_in_region(rcols, config.half_extents) & (rcols[1] >= y_max - config.contact_width)
+    )
     return _pair_test(lcols + lncols, rcols + rncols, left_ok, right_ok, config.cos_theta)
 
 
@@ -169,7 +168,7 @@ def antipodal_test(
     """
     k = min(config.max_contacts_per_side, points.shape[0])
     cols = hand_columns(world_from_hand, points)
-    inside = mask & _inside(cols, config.half_extents)
+    inside = mask & columns_in_region(cols, config.half_extents)
     y = cols[1]
     # Extremes by reduction: reading top_k's values instead makes XLA-CPU 10x slower here (measured).
     y_min = jnp.min(jnp.where(inside, y, _FAR))

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from gpp import frames
-from gpp.geometry.antipodal import AntipodalConfig, _inside, antipodal_test, hand_columns
+from gpp.geometry.antipodal import AntipodalConfig, antipodal_test, columns_in_region, hand_columns
 from gpp.geometry.cloud import pad_cloud
 from gpp.geometry.collision import hand_below, hand_collides
 
@@ -56,7 +56,7 @@ def judge_grasp(
     """
 
     def in_hand(points, mask):
-        return jnp.any(mask & _inside(hand_columns(world_from_hand, points), config.half_extents))
+        return jnp.any(mask & columns_in_region(hand_columns(world_from_hand, points), config.half_extents))
 
     holding = jax.vmap(in_hand)(object_points, object_mask)
     count = jnp.sum(holding.astype(jnp.int32))
