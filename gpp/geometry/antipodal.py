@@ -91,6 +91,9 @@ def columns_in_region(cols, half_extents) -> jnp.ndarray:
     return (jnp.abs(x) <= hx) & (jnp.abs(y) <= hy) & (jnp.abs(z) <= hz)
 
 
+_inside = columns_in_region  # old private name, still imported by gpp.evaluation.episodes
+
+
 def _pair_test(left, right, left_ok, right_ok, cos_theta: float):
     """left/right: tuples (px, py, pz, nx, ny, nz) of (K,) columns -> (any antipodal pair, cos_l, cos_r of
     the first pair).
