@@ -30,6 +30,10 @@ class Args:
     """Also draw the cloud with the grasps to OUT with suffix .png."""
     cone_half_angle_deg: float = 12.0
     """Friction cone half-angle [deg] (12 reference, 5 for blocks)."""
+    score: tuple[str, ...] = ()
+    """Extra per-grasp scores: sp (the shipped SP grasp network's probability, field "sp")."""
+    raw: bool = False
+    """Keep the sampler's candidates that fail the antipodal re-check too (their "antipodal" false)."""
 
 
 def run(args: Args) -> int:
@@ -37,6 +41,10 @@ def run(args: Args) -> int:
         raise GppError(f"--n must be positive, got {args.n}")
     if not 0.0 <= args.cone_half_angle_deg < 90.0:
         raise GppError(f"--cone-half-angle-deg must be in [0, 90), got {args.cone_half_angle_deg}")
+    if any(name != "sp" for name in args.score):
+        from gpp.errors import unknown_name
+
+        raise unknown_name("score", next(n for n in args.score if n != "sp"), ["sp"])
     import jax
 
     from gpp.costs.gq import GQConfig, gq_probability
@@ -52,6 +60,10 @@ def run(args: Args) -> int:
     antipodal = AntipodalConfig(cone_half_angle_deg=args.cone_half_angle_deg)
     samples = sample_grasps(points, normals, args.n, args.seed, GraspSamplerConfig(antipodal=antipodal))
     poses = samples.world_from_hand
+    if args.raw:  # the candidates before the re-check (gpp.perception.success.raw_grasp_candidates)
+        from gpp.perception.success import raw_grasp_candidates
+
+        poses = raw_grasp_candidates(points, normals, args.n, args.seed)
     if len(poses):
         p, mask, nrm = pad_cloud(points, len(points), normals)
         result = jax.jit(lambda x: antipodal_batch(p, nrm, mask, x, antipodal))(poses.astype(np.float32))
@@ -63,6 +75,11 @@ def run(args: Args) -> int:
         {"pose": pose.tolist(), "antipodal": bool(a), "gq": float(g)}
         for pose, a, g in zip(poses, flags, gq, strict=True)
     ]
+    if "sp" in args.score:
+        from gpp.perception.success import score_cloud_grasps
+
+        for grasp, p_sp in zip(grasps, score_cloud_grasps(points, poses, seed=args.seed), strict=True):
+            grasp["sp"] = float(p_sp)
     record = {
         "mesh": str(args.mesh),
         "seed": args.seed,

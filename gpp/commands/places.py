@@ -30,11 +30,17 @@ class Args:
     """Physics backend of the physics judge: auto, mjx or mujoco."""
     png: bool = False
     """Also draw the placed clouds to OUT with suffix .png."""
+    score: tuple[str, ...] = ()
+    """Extra per-place scores: sp (the shipped SP place network's probability, field "sp")."""
 
 
 def run(args: Args) -> int:
     if args.n <= 0:
         raise GppError(f"--n must be positive, got {args.n}")
+    if any(name != "sp" for name in args.score):
+        from gpp.errors import unknown_name
+
+        raise unknown_name("score", next(n for n in args.score if n != "sp"), ["sp"])
     from gpp.geometry.mesh_io import load_mesh_arg
     from gpp.geometry.physics_stability import PhysicsStabilityConfig, judge_placements_physics
     from gpp.geometry.placements import is_stable_geometric, sample_temporary_places, support_facets
@@ -60,6 +66,11 @@ def run(args: Args) -> int:
         }
         for i, pose in enumerate(poses)
     ]
+    if "sp" in args.score:
+        from gpp.perception.success import score_cloud_places
+
+        for place, p_sp in zip(records, score_cloud_places(points, poses, seed=args.seed), strict=True):
+            place["sp"] = float(p_sp)
     record = {
         "mesh": str(args.mesh),
         "seed": args.seed,
