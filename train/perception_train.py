@@ -31,6 +31,9 @@ class Args:
     segmentation_steps: int | None = None
     shape_steps: int | None = None
     uncertainty_steps: int | None = None
+    segmentation_seconds: float | None = None  # override the recipe's time budgets
+    shape_seconds: float | None = None
+    uncertainty_seconds: float | None = None
 
 
 def main(args: Args) -> int:
@@ -56,6 +59,15 @@ def main(args: Args) -> int:
         if steps is not None:
             recipe = dataclasses.replace(
                 recipe, **{field: dataclasses.replace(getattr(recipe, field), steps=steps)}
+            )
+    for field, seconds in (
+        ("segmentation_training", args.segmentation_seconds),
+        ("shape_training", args.shape_seconds),
+        ("uncertainty_training", args.uncertainty_seconds),
+    ):
+        if seconds is not None:
+            recipe = dataclasses.replace(
+                recipe, **{field: dataclasses.replace(getattr(recipe, field), max_seconds=seconds)}
             )
     run_recipe(recipe, args.data_dir, args.out, workers=args.workers, parts=args.parts)
     total = time.perf_counter() - start
