@@ -61,7 +61,7 @@ def main(args: Args) -> None:
 
     if args.quick:
         args = dataclasses.replace(args, objects=1, iterations=3, grasps=100, samples=8)
-    console = Console(width=200)
+    console = Console(width=220)
     objects = [
         benchmark_object(args.categories[i % len(args.categories)], 1000 + i, args.seed)
         for i in range(args.objects)
@@ -92,14 +92,17 @@ def main(args: Args) -> None:
         "steps",
         "iter",
         "jitted [s]",
+        "per iter",
         "sample",
         "score",
         "feas",
         "host",
         "NumPy-ref [s]",
+        "per iter",
         "ratio",
+        "per-iter ratio",
         "score ratio",
-        "same plans",
+        "same costs",
     ):
         table.add_column(column, justify="right")
     for row in rows:
@@ -114,14 +117,17 @@ def main(args: Args) -> None:
             f"{median('steps'):.0f}",
             f"{median('iterations'):.0f}",
             f"{row['median_s']:.2f}",
+            f"{row['per_iteration_median_s']:.2f}",
             f"{median('sampling_s'):.2f}",
             f"{median('scoring_s'):.3f}",
             f"{median('feasibility_s'):.2f}",
             f"{median('host_s'):.3f}",
             f"{row['reference_median_s']:.2f}" if "reference" in row else "-",
+            f"{row['reference_per_iteration_median_s']:.2f}" if "reference" in row else "-",
             f"{row['ratio']:.1f}x" if "reference" in row else "-",
+            f"{row['per_iteration_ratio']:.1f}x" if "reference" in row else "-",
             f"{row['scoring_ratio']:.0f}x" if "reference" in row else "-",
-            str(row.get("same_plans", "-")),
+            str(row.get("same_plan_costs", "-")),
         )
     console.print(table)
     record = {

@@ -127,6 +127,7 @@ def _row(plan: RegraspPlan) -> dict[str, Any]:
         "plan_cost": float(plan.cost) if plan.found else None,
         "iterations": d.iterations[0] if d.iterations else 0,
         "time_s": d.total_time_s,
+        "per_iteration_s": d.total_time_s / max(1, d.iterations[0] if d.iterations else 1),
         "sampling_s": d.sampling_time_s,
         "scoring_s": d.scoring_time_s,
         "feasibility_s": d.feasibility_time_s,
@@ -167,6 +168,7 @@ def run_benchmark(
             "first_call_s": compile_s,
             "jitted": jitted,
             "median_s": float(np.median([r["time_s"] for r in jitted])),
+            "per_iteration_median_s": float(np.median([r["per_iteration_s"] for r in jitted])),
         }
         if reference:
             slow = components_for(cost, True, mc_samples, motion)
@@ -177,11 +179,16 @@ def run_benchmark(
             row["reference"] = ref
             row["reference_median_s"] = float(np.median([r["time_s"] for r in ref]))
             row["reference_scoring_s"] = float(np.median([r["scoring_s"] for r in ref]))
+            row["reference_per_iteration_median_s"] = float(np.median([r["per_iteration_s"] for r in ref]))
             row["ratio"] = row["reference_median_s"] / max(row["median_s"], 1e-12)
+            # early stopping can end the two runs at different iterations: compare per iteration too
+            row["per_iteration_ratio"] = row["reference_per_iteration_median_s"] / max(
+                row["per_iteration_median_s"], 1e-12
+            )
             row["scoring_ratio"] = row["reference_scoring_s"] / max(
                 float(np.median([r["scoring_s"] for r in jitted])), 1e-12
             )
-            row["same_plans"] = all(
+            row["same_plan_costs"] = all(
                 a["found"] == b["found"] and (not a["found"] or abs(a["plan_cost"] - b["plan_cost"]) < 1e-3)
                 for a, b in zip(jitted, ref, strict=True)
             )
