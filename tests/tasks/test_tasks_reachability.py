@@ -27,22 +27,22 @@ def test_robot_feasibility_matches_the_matrix() -> None:
     import jax.numpy as jnp
 
     from gpp.robot import HOME_Q, feasibility_matrix, make_obstacles
-    from gpp.tasks.placement import rigid, rotation_between
+    from gpp.tasks.placement import rigid, yaw_rotation
     from gpp.tasks.reachability import robot_feasibility
 
-    rng = np.random.default_rng(0)
-    down = rotation_between([0, 0, 1], [0, 0, -1])  # hand z = -approach: approach from above
-    hands = np.stack([rigid(down, [0.0, 0.0, z]) for z in (0.02, 0.03, 0.05)])
-    poses = np.stack(
-        [rigid(np.eye(3), [x, y, -0.06]) for x, y in rng.uniform([-0.5, -0.3], [0.6, 0.3], (5, 2))]
-    )
-    obstacles = rng.uniform([0.3, -0.2, -0.08], [0.5, 0.2, 0.0], (200, 3))
-    got = robot_feasibility(obstacles)(hands, poses)
+    # Top-down grasps (hand z up = palm above) 4 cm above the object origin, three yaws.
+    hands = np.stack([rigid(yaw_rotation(a), [0.0, 0.0, 0.04]) for a in (0.0, 0.8, 1.6)])
+    xy = [(0.40, 0.0), (0.35, 0.12), (1.50, 0.0), (0.42, -0.1)]  # reachable, reachable, too far, blocked
+    poses = np.stack([rigid(np.eye(3), [x, y, -0.08]) for x, y in xy])
+    post = np.array([[0.42, -0.1, z] for z in np.linspace(-0.07, 0.1, 20)])  # through the last placement
+    got = robot_feasibility(post)(hands, poses)
     expected, _ = feasibility_matrix(
         jnp.asarray(hands, jnp.float32),
         jnp.asarray(poses, jnp.float32),
-        jnp.asarray(make_obstacles([obstacles])),
+        jnp.asarray(make_obstacles([post])),
         jnp.asarray(HOME_Q, jnp.float32),
     )
-    assert got.shape == (3, 5)
     np.testing.assert_array_equal(got, np.asarray(expected))
+    assert got.tolist() == [[True, True, False, False]] * 3
+    keep = grasp_reachability_filter({0: hands}, robot_feasibility(post))
+    assert keep(0, poses).tolist() == [True, True, False, False]
