@@ -53,6 +53,11 @@ def _box_surface(centre, half, spacing=0.005) -> np.ndarray:
     return grid[keep] + np.asarray(centre)
 
 
+def _box_interior(centre, half, spacing=0.02) -> np.ndarray:
+    axes = [np.arange(-h + spacing / 2, h, spacing) for h in half]
+    return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, 3) + np.asarray(centre)
+
+
 def make_scene(rng: np.random.Generator, n_grasps: int, n_places: int):
     """6 boxes on the table in the workspace; grasps of box 0 and its placements. Returns a dict."""
     from gpp import frames
@@ -67,7 +72,12 @@ def make_scene(rng: np.random.Generator, n_grasps: int, n_places: int):
         if all(np.linalg.norm(xy - c[:2]) > 0.09 for c in centres):
             centres.append(np.array([xy[0], xy[1], frames.TABLE_Z + half[2]]))
             halves.append(half)
-    clouds = [_box_surface(c, h) for c, h in zip(centres[1:], halves[1:], strict=True)]
+    # Surface points every 5 mm plus an interior fill every 2 cm: clouds of solid objects (a completed
+    # shape), so no finger can sit inside a hollow box of surface points.
+    clouds = [
+        np.concatenate([_box_surface(c, h), _box_interior(c, h)])
+        for c, h in zip(centres[1:], halves[1:], strict=True)
+    ]
     # Grasps of box 0 (object frame: centre of its bottom face): approach from above or the side.
     grasps = []
     for _ in range(n_grasps):

@@ -296,18 +296,19 @@ def hand_collision_free(
     obstacles: jnp.ndarray,
     config: CollisionConfig = DEFAULT_COLLISION,
     attached_hand: jnp.ndarray | None = None,
+    inflation: jnp.ndarray | float = 0.0,
 ) -> jnp.ndarray:
     """The parts that depend on the flange pose only: gripper boxes, wrist-3 capsule, held object.
 
     world_from_hand: (4,4); obstacles: (N,3) world [m]; attached_hand: optional (M,3) held-object points in
-    the hand frame. Returns a bool scalar: True iff none of them hits an obstacle point, the table or the
-    packing box.
+    the hand frame; inflation: extra clearance [m] to obstacle points (motion checks; not to table/box).
+    Returns a bool scalar: True iff none of them hits an obstacle point, the table or the packing box.
     """
     dtype = world_from_hand.dtype
     boxes = jnp.asarray(GRIPPER_BOXES, dtype)
     hand_from_world_r = world_from_hand[:3, :3].T
     local = (obstacles - world_from_hand[:3, 3]) @ hand_from_world_r.T
-    ok = ~_points_in_boxes(local, boxes, config.point_margin)
+    ok = ~_points_in_boxes(local, boxes, (config.point_margin + inflation))
     # Table: every box corner above the table.
     corner_points = jnp.stack(
         [
@@ -326,7 +327,7 @@ def hand_collision_free(
     ends = jnp.asarray(np.array([wrist3.start, wrist3.end]) - np.array([0.0, 0.0, UR5_D[5]]), dtype)
     segment = ends @ flange[:3, :3].T + flange[:3, 3]
     ok &= capsules_clear_of_points(
-        segment[None], jnp.asarray([wrist3.radius], dtype), obstacles, config.point_margin
+        segment[None], jnp.asarray([wrist3.radius], dtype), obstacles, (config.point_margin + inflation)
     )
     ok &= jnp.min(segment[:, 2]) - wrist3.radius >= config.table_z + config.table_margin
     if config.packing_box:
@@ -342,7 +343,7 @@ def hand_collision_free(
         held = attached_hand @ world_from_hand[:3, :3].T + world_from_hand[:3, 3]
         ok &= jnp.min(held[:, 2]) >= config.table_z - config.attached_table_tolerance
         d2 = jnp.sum(held**2, 1)[:, None] + jnp.sum(obstacles**2, 1)[None, :] - 2.0 * held @ obstacles.T
-        ok &= jnp.min(d2) > config.attached_clearance**2
+        ok &= jnp.min(d2) > (config.attached_clearance + inflation) ** 2
         if config.packing_box:
             inside = (held[None] > jnp.asarray(packing_box_aabbs()[:, None, 0], dtype)) & (
                 held[None] < jnp.asarray(packing_box_aabbs()[:, None, 1], dtype)
@@ -352,13 +353,19 @@ def hand_collision_free(
 
 
 def arm_collision_free(
-    q: jnp.ndarray, obstacles: jnp.ndarray, config: CollisionConfig = DEFAULT_COLLISION
+    q: jnp.ndarray,
+    obstacles: jnp.ndarray,
+    config: CollisionConfig = DEFAULT_COLLISION,
+    inflation: jnp.ndarray | float = 0.0,
+    self_inflation: jnp.ndarray | float = 0.0,
 ) -> jnp.ndarray:
-    """The parts that depend on the joint angles: links shoulder..wrist-2 and self-collision. Bool scalar."""
+    """The parts that depend on the joint angles: links shoulder..wrist-2 and self-collision. Bool scalar.
+
+    inflation / self_inflation [m]: extra clearance to obstacle points / between links (motion checks)."""
     segments, world_from_hand = arm_segments(q)
     radii = jnp.asarray(CAPSULE_RADII, q.dtype)
     env = jnp.asarray(_ARM_ENV)
-    ok = capsules_clear_of_points(segments[env], radii[env], obstacles, config.point_margin)
+    ok = capsules_clear_of_points(segments[env], radii[env], obstacles, config.point_margin + inflation)
     lowest = jnp.minimum(segments[env, 0, 2], segments[env, 1, 2]) - radii[env]
     ok &= jnp.all(lowest >= config.table_z + config.table_margin)
     if config.packing_box:
@@ -381,7 +388,7 @@ def arm_collision_free(
         d2 = jax.vmap(lambda a, b: _segment_segment_sq(a[0], a[1], b[0], b[1]))(
             all_segments[first], all_segments[second]
         )
-        ok &= jnp.all(d2 > (all_radii[first] + all_radii[second] + config.self_margin) ** 2)
+        ok &= jnp.all(d2 > (all_radii[first] + all_radii[second] + config.self_margin + self_inflation) ** 2)
     return ok
 
 
@@ -390,11 +397,18 @@ def config_collision_free(
     obstacles: jnp.ndarray,
     config: CollisionConfig = DEFAULT_COLLISION,
     attached_hand: jnp.ndarray | None = None,
+    inflation: jnp.ndarray | float = 0.0,
+    self_inflation: jnp.ndarray | float = 0.0,
 ) -> jnp.ndarray:
-    """One configuration (6,) [rad] against obstacles (N,3) world [m], table, box, itself -> bool scalar."""
+    """One configuration (6,) [rad] against obstacles (N,3) world [m], table, box, itself -> bool scalar.
+
+    inflation [m] grows the clearances to obstacle points, self_inflation those between links; motion
+    checks use them to cover the robot's displacement between two checked states. The table and the
+    packing box, where grasps and places make contact, are checked without.
+    """
     _, world_from_hand = arm_segments(q)
-    return arm_collision_free(q, obstacles, config) & hand_collision_free(
-        world_from_hand, obstacles, config, attached_hand
+    return arm_collision_free(q, obstacles, config, inflation, self_inflation) & hand_collision_free(
+        world_from_hand, obstacles, config, attached_hand, inflation
     )
 
 
@@ -404,9 +418,13 @@ def collision_free(
     config: CollisionConfig = DEFAULT_COLLISION,
     attached_hand: jnp.ndarray | None = None,
     batch_size: int = 64,
+    inflation: jnp.ndarray | None = None,
+    self_inflation: jnp.ndarray | None = None,
 ) -> jnp.ndarray:
     """Batched: q (..., 6) [rad] -> (...,) bool collision-free. obstacles (N,3) world [m] shared by all.
 
+    inflation, self_inflation: optional (...,) extra clearances per configuration [m] (see
+    `config_collision_free`).
     Configurations are checked `batch_size` at a time (lax.map) so that the (batch, N, capsules) work
     arrays stay small whatever the number of configurations. Jitted once per shape and config.
     """
@@ -416,16 +434,30 @@ def collision_free(
     flat = q.reshape(-1, 6)
     n = flat.shape[0]
     batch = max(1, min(batch_size, n))
+    extra = jnp.zeros(n, q.dtype) if inflation is None else jnp.asarray(inflation, q.dtype).reshape(n)
+    extra_self = (
+        jnp.zeros(n, q.dtype) if self_inflation is None else jnp.asarray(self_inflation, q.dtype).reshape(n)
+    )
     obstacles = jnp.asarray(obstacles, q.dtype)
     attached = None if attached_hand is None else jnp.asarray(attached_hand, q.dtype)
-    out = _collision_free_flat(pad_to_multiple(flat, batch), obstacles, attached, config, batch)
+    out = _collision_free_flat(
+        pad_to_multiple(flat, batch),
+        pad_to_multiple(extra, batch),
+        pad_to_multiple(extra_self, batch),
+        obstacles,
+        attached,
+        config,
+        batch,
+    )
     return out[:n].reshape(q.shape[:-1])
 
 
 @partial(jax.jit, static_argnames=("config", "batch_size"))
-def _collision_free_flat(q, obstacles, attached, config, batch_size):
-    check = lambda x: config_collision_free(x, obstacles, config, attached)  # noqa: E731
-    return jax.lax.map(check, q, batch_size=batch_size)
+def _collision_free_flat(q, inflation, self_inflation, obstacles, attached, config, batch_size):
+    def check(args):
+        return config_collision_free(args[0], obstacles, config, attached, args[1], args[2])
+
+    return jax.lax.map(check, (q, inflation, self_inflation), batch_size=batch_size)
 
 
 def pad_to_multiple(rows: jnp.ndarray, multiple: int) -> jnp.ndarray:

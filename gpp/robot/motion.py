@@ -21,7 +21,7 @@ from gpp.robot.collision import (
     DEFAULT_COLLISION,
     GRIPPER_BOXES,
     CollisionConfig,
-    collision_free,
+    _collision_free_flat,
 )
 from gpp.robot.kinematics import FLANGE_FROM_HAND, JOINT_LOWER, JOINT_UPPER, UR5_A, UR5_D
 
@@ -34,6 +34,7 @@ class MotionConfig:
 
     resolution: float = 0.05  # rad, largest joint step between two checked states of a motion
     sweep_step: float = 0.006  # m, largest displacement of any arm/gripper/held point between checked states
+    swept_clearance: bool = False  # grow point clearances to cover motions between states (StateChecker)
     rrt_connect_time: float = 2.0  # s, time limit of RRTConnect
     rrt_star_time: float = 2.0  # s, time limit of RRT* (runs only if RRTConnect found nothing)
     simplify_time: float = 0.5  # s, OMPL path shortcutting after RRTConnect / RRT* (0: off)
@@ -111,6 +112,42 @@ def interpolate(
     return q_from + t * (q_to - q_from)
 
 
+def motion_samples(
+    q_from: np.ndarray,
+    q_to: np.ndarray,
+    resolution: float,
+    sweep_radii: np.ndarray,
+    sweep_step: float,
+    min_step: float = 0.0005,
+) -> tuple[np.ndarray, np.ndarray]:
+    """States to check on the straight motion q_from -> q_to and the clearance each needs: ((n,6), (n,) m).
+
+    With L = sum_j |dq_j| R_j (a bound on how far any robot point travels), states are spaced at most
+    `sweep_step` apart in that measure, refined geometrically towards both ends down to `min_step`. A state
+    whose neighbours are g1 and g2 away is checked with clearances grown by max(g1, g2) / 2: every
+    configuration of the motion is within that distance of a checked state, so the motion is
+    collision-free in continuous time, except within min_step / 2 (0.25 mm of robot travel) of either end,
+    which the plain checks of the end states cover (contacts at the ends, e.g. fingers on the table, stay
+    allowed). q_from is not returned (it was checked as a state); q_to is, with no growth.
+    """
+    q_from, q_to = np.asarray(q_from, np.float64), np.asarray(q_to, np.float64)
+    delta = np.abs(q_to - q_from)
+    length = float(delta @ sweep_radii)
+    n = max(1, int(math.ceil(max(np.max(delta) / resolution, length / sweep_step))))
+    u = np.arange(n + 1) / n
+    refine = []
+    step = 1.0 / n
+    while step * length > min_step and step > 1e-9:
+        step /= 2.0
+        refine += [step, 1.0 - step]
+    u = np.unique(np.clip(np.concatenate([u, refine]), 0.0, 1.0))
+    gaps = np.diff(u)
+    inflation = 0.5 * length * np.maximum(np.append(gaps, 0.0), np.insert(gaps, 0, 0.0))
+    inflation[-1] = 0.0  # q_to itself: the plain state check (as q_from had)
+    states = q_from + u[:, None] * (q_to - q_from)
+    return states[1:], inflation[1:]
+
+
 def sweep_radii(attached_hand: np.ndarray | None = None) -> np.ndarray:
     """(6,) [m]: for each joint, a bound on the distance from its axis to any geometry it moves.
 
@@ -149,9 +186,14 @@ class StateChecker:
     """Host-side wrapper of the batched collision kernel for one scene (obstacles, optional held object).
 
     `check(states (n,6))` runs the kernel on fixed-size chunks (one compile for single states, one for
-    chunks of `batch`), so OMPL callbacks cost one dispatch per chunk. Motions are checked at states no
-    further apart than `sweep_step` metres for any point of the robot, with every clearance grown by half
-    of it: a motion that passes is collision-free in continuous time, not only at its samples.
+    chunks of `batch`), so OMPL callbacks cost one dispatch per chunk. Motions are checked at the states
+    of `motion_samples`: no robot point moves more than `sweep_step` (6 mm) between two of them, so between
+    checked states a clearance shrinks by at most half of that. Self-collision clearances are grown to
+    cover it (links never touch in continuous time); clearances to obstacle points are grown only with
+    `swept_clearance=True` (then the full point margin holds everywhere, but configurations within a few
+    mm of a cloud can get trapped); by default the 5 mm point margin absorbs the <= 3 mm, so the robot
+    never touches an obstacle point. The table and box are checked at the states only (contacts there
+    are grasps and places).
     """
 
     def __init__(
@@ -162,23 +204,15 @@ class StateChecker:
         batch: int = MotionConfig.segment_batch,
         resolution: float = MotionConfig.resolution,
         sweep_step: float = MotionConfig.sweep_step,
+        swept_clearance: bool = MotionConfig.swept_clearance,
     ) -> None:
         self.obstacles = jnp.asarray(obstacles, jnp.float32)
         self.batch = int(batch)
         self.resolution, self.sweep_step = float(resolution), float(sweep_step)
+        self.swept_clearance = bool(swept_clearance)
         self.attached = attached_hand
         self.lower, self.upper = np.asarray(JOINT_LOWER), np.asarray(JOINT_UPPER)
-        half = 0.5 * self.sweep_step
         self.config = config
-        self.swept_config = dataclasses.replace(
-            config,
-            point_margin=config.point_margin + half,
-            table_margin=config.table_margin + half,
-            fixture_margin=config.fixture_margin + half,
-            self_margin=config.self_margin + 2.0 * half,
-            attached_clearance=config.attached_clearance + half,
-            attached_table_tolerance=config.attached_table_tolerance - half,
-        )
         self.calls = 0
         self.states_checked = 0
 
@@ -193,49 +227,64 @@ class StateChecker:
         self._attached = None if attached_hand is None else jnp.asarray(attached_hand, jnp.float32)
         self.radii = sweep_radii(None if attached_hand is None else np.asarray(attached_hand))
 
-    def _run(self, states: np.ndarray, config: CollisionConfig, size: int, stop: bool) -> np.ndarray:
+    def _run(self, states: np.ndarray, inflation: np.ndarray | None, size: int, stop: bool) -> np.ndarray:
         states = np.asarray(states, np.float32).reshape(-1, 6)
+        inflation = (
+            np.zeros(len(states), np.float32) if inflation is None else np.asarray(inflation, np.float32)
+        )
+        # Links move relative to each other by at most twice the sweep bound; obstacle clearances grow
+        # only in swept_clearance mode (otherwise the 5 mm point margin absorbs the <= 3 mm in between).
+        self_inflation = 2.0 * inflation
+        point_inflation = inflation if self.swept_clearance else np.zeros_like(inflation)
         out = np.zeros(len(states), bool)
         in_limits = np.all((states >= self.lower) & (states <= self.upper), axis=1)
         for start in range(0, len(states), size):
             chunk = states[start : start + size]
-            padded = np.concatenate([chunk, np.repeat(chunk[:1], size - len(chunk), axis=0)], axis=0)
+            extra, extra_self = point_inflation[start : start + size], self_inflation[start : start + size]
+            pad = size - len(chunk)
+            chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)], axis=0)
+            extra = np.concatenate([extra, np.repeat(extra[:1], pad)])
+            extra_self = np.concatenate([extra_self, np.repeat(extra_self[:1], pad)])
+            # The jitted kernel directly: the public wrapper's eager reshapes cost more than the check.
             result = np.asarray(
-                collision_free(padded, self.obstacles, config, self.attached, batch_size=size)
+                _collision_free_flat(
+                    chunk, extra, extra_self, self.obstacles, self.attached, self.config, size
+                )
             )
+            n = size - pad
             self.calls += 1
-            self.states_checked += len(chunk)
-            out[start : start + len(chunk)] = result[: len(chunk)] & in_limits[start : start + len(chunk)]
-            if stop and not np.all(out[start : start + len(chunk)]):
+            self.states_checked += n
+            out[start : start + n] = result[:n] & in_limits[start : start + n]
+            if stop and not np.all(out[start : start + n]):
                 break
         return out
 
     def warm_up(self) -> None:
         """Compile the single-state and the motion kernels now (a few seconds on CPU), not mid-planning."""
         q = np.zeros((1, 6))
-        self._run(q, self.config, 1, False)
-        self._run(np.repeat(q, self.batch, axis=0), self.swept_config, self.batch, False)
+        self._run(q, None, 1, False)
+        self._run(np.repeat(q, self.batch, axis=0), None, self.batch, False)
         self.calls, self.states_checked = 0, 0
 
     def check(self, states: np.ndarray, stop_at_first_invalid: bool = True) -> np.ndarray:
         """(n, 6) [rad] -> (n,) bool: inside the joint limits and collision-free (plain clearances)."""
         states = np.asarray(states).reshape(-1, 6)
-        return self._run(states, self.config, 1 if len(states) == 1 else self.batch, stop_at_first_invalid)
+        return self._run(states, None, 1 if len(states) == 1 else self.batch, stop_at_first_invalid)
 
     def state_valid(self, q: np.ndarray) -> bool:
         return bool(self.check(np.asarray(q)[None])[0])
 
-    def motion_states(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
-        """The states `motion_valid` checks between two configurations (q_from excluded)."""
-        return interpolate(q_from, q_to, self.resolution, self.radii, self.sweep_step)
+    def motion_states(self, q_from: np.ndarray, q_to: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The states `motion_valid` checks between two configurations and their clearance growth [m]."""
+        return motion_samples(q_from, q_to, self.resolution, self.radii, self.sweep_step)
 
     def motion_valid(self, q_from: np.ndarray, q_to: np.ndarray) -> bool:
-        """True iff the straight joint motion is collision-free throughout (swept clearances)."""
-        states = self.motion_states(q_from, q_to)
+        """True iff the straight joint motion is collision-free throughout (see `motion_samples`)."""
+        states, inflation = self.motion_states(q_from, q_to)
         # Check in radical-inverse order: the first chunk already spans the whole motion, so a motion
         # that collides anywhere is usually rejected after one kernel call.
-        states = states[_spread_order(len(states))]
-        return bool(np.all(self._run(states, self.swept_config, self.batch, True)))
+        order = _spread_order(len(states))
+        return bool(np.all(self._run(states[order], inflation[order], self.batch, True)))
 
 
 def _ompl_setup(checker: StateChecker, seed: int):
@@ -296,7 +345,13 @@ def plan_motion(
     q_goal = np.asarray(q_goal, np.float64).reshape(6)
     if checker is None:
         checker = StateChecker(
-            obstacles, collision, attached_hand, config.segment_batch, config.resolution, config.sweep_step
+            obstacles,
+            collision,
+            attached_hand,
+            config.segment_batch,
+            config.resolution,
+            config.sweep_step,
+            config.swept_clearance,
         )
     empty = np.zeros((0, 6))
 
