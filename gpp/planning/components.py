@@ -9,6 +9,7 @@ adapter, keyed by the identity of the object's arrays.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 import jax
@@ -18,8 +19,15 @@ from gpp.costs.inputs import make_object_cloud
 from gpp.costs.mc import sample_shapes
 from gpp.costs.presets import CostPreset, get_preset
 from gpp.costs.scoring import DEFAULT_COSTS, CostConfig, score_grasps_and_places
-from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, GraspSamplerConfig, antipodal_pairs
-from gpp.geometry.grasps import sample_grasps as geometry_sample_grasps
+from gpp.geometry.antipodal import AntipodalConfig, antipodal_test
+from gpp.geometry.cloud import pad_cloud, voxel_downsample
+from gpp.geometry.collision import hand_collides
+from gpp.geometry.grasps import (
+    DEFAULT_GRASP_SAMPLER,
+    GraspSamplerConfig,
+    antipodal_pairs,
+    hand_poses_from_pairs,
+)
 from gpp.geometry.placements import placements_from_poses, sample_temporary_places, support_facets
 from gpp.planning.regrasp import Components, CostWeights, MotionResult, ObjectFrameCloud
 from gpp.robot.collision import CollisionConfig, make_obstacles
@@ -50,12 +58,71 @@ NO_PACKING_BOX = CollisionConfig(packing_box=False)  # canonical, bottles, block
 _SAMPLE_SHAPES = jax.jit(sample_shapes, static_argnames=("config",))
 
 
+@functools.partial(jax.jit, static_argnames=("config",))
+def _grasps_ok(points, normals, mask, voxels, voxel_mask, poses, config: AntipodalConfig):
+    """(B,) antipodal and collision-free: `gpp.geometry.grasps`' check without the contact indices, which
+    the planner does not use and which cost ~10x the test itself when computed."""
+
+    def one(pose):
+        antipodal = antipodal_test(points, normals, mask, pose, config).antipodal
+        return antipodal & ~hand_collides(voxels, voxel_mask, pose, config.gripper)
+
+    return jax.vmap(one)(poses)
+
+
+def _bucket(n: int) -> int:
+    return max(64, 1 << int(np.ceil(np.log2(max(n, 1)))))
+
+
+def sample_grasp_poses(
+    points: np.ndarray,
+    normals: np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+    pairs: np.ndarray,
+    config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+) -> np.ndarray:
+    """`gpp.geometry.grasps.sample_grasps` without contacts: the same rounds and random draws, so the same
+    (<= n, 4, 4) hand poses for the same rng and pairs (tested), about 10x faster per round."""
+    points = np.asarray(points, np.float32)
+    normals = np.asarray(normals, np.float32)
+    if n <= 0 or len(pairs) == 0:
+        return np.zeros((0, 4, 4))
+    padded_points, mask, padded_normals = pad_cloud(points, _bucket(len(points)), normals)
+    voxels = voxel_downsample(points, config.collision_voxel)
+    padded_voxels, voxel_mask = pad_cloud(voxels, _bucket(len(voxels)))
+    half_depth = config.antipodal.half_extents[2]
+    kept, tested, accepted = [], 0, 0
+    for _ in range(config.max_rounds):
+        missing = n - accepted
+        if missing <= 0:
+            break
+        acceptance = accepted / tested if tested else config.initial_acceptance
+        batch = int(np.clip(np.ceil(1.3 * missing / max(acceptance, 1e-3)), 64, config.max_batch))
+        chosen = pairs[rng.integers(0, len(pairs), batch)]
+        poses = hand_poses_from_pairs(
+            points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
+        )
+        size = _bucket(batch)
+        padded_poses = np.tile(np.eye(4, dtype=np.float32), (size, 1, 1))
+        padded_poses[:batch] = poses
+        ok = np.asarray(
+            _grasps_ok(
+                padded_points, padded_normals, mask, padded_voxels, voxel_mask, padded_poses, config.antipodal
+            )
+        )[:batch]
+        tested += batch
+        kept.append(poses[ok][:missing])
+        accepted += len(kept[-1])
+    return np.concatenate(kept) if kept else np.zeros((0, 4, 4))
+
+
 class GeometrySampler:
     """Grasp and temporary-place samplers of `gpp.geometry` with per-object caches.
 
-    Grasps: `gpp.geometry.grasps.sample_grasps` (antipodal pairs pre-filtered once per object); fewer than n
-    found are padded with invalid rows so shapes stay static. Places: `sample_temporary_places` with the
-    support facets computed once per object.
+    Grasps: the sampler of `gpp.geometry.grasps` (`sample_grasp_poses`, antipodal pairs pre-filtered once
+    per object); fewer than n found are padded with invalid rows so shapes stay static. Places:
+    `sample_temporary_places` with the support facets computed once per object.
     """
 
     def __init__(self, config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER) -> None:
@@ -80,11 +147,11 @@ class GeometrySampler:
         """(key, cloud, n) -> obj_from_hand (n, 4, 4), valid (n,)."""
         rng = np.random.default_rng(_seed(key))
         pairs = self._pairs.get(cloud.points, lambda: self._antipodal_pairs(cloud, rng))
-        samples = geometry_sample_grasps(cloud.points, cloud.normals, n, rng, self.config, pairs=pairs)
+        found = sample_grasp_poses(cloud.points, cloud.normals, n, rng, pairs, self.config)
         poses = np.tile(np.eye(4), (n, 1, 1))
         valid = np.zeros(n, dtype=bool)
-        k = min(n, len(samples.world_from_hand))
-        poses[:k] = samples.world_from_hand[:k]
+        k = min(n, len(found))
+        poses[:k] = found[:k]
         valid[:k] = True
         return poses, valid
 
