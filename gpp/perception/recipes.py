@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from gpp.errors import unknown_name
-from gpp.perception.checkpoint import save_checkpoint
+from gpp.perception.checkpoint import load_checkpoint, save_checkpoint
 from gpp.perception.completion import CompletionConfig
 from gpp.perception.data import DataConfig, generate_dataset, load_dataset
 from gpp.perception.evaluate import (
@@ -108,10 +108,19 @@ def _cpu() -> Recipe:
         train_data=data,
         validation_data=dataclasses.replace(data, num_shards=6, seed=1),
         segmentation_training=TrainConfig(
-            steps=5000, batch_size=8, steps_per_call=25, learning_rate=2e-3, max_seconds=1080.0
+            steps=5000,
+            batch_size=8,
+            steps_per_call=25,
+            learning_rate=2e-3,
+            warmup_steps=20,
+            max_seconds=1080.0,
         ),
-        shape_training=TrainConfig(steps=5000, batch_size=16, steps_per_call=25, max_seconds=960.0),
-        uncertainty_training=TrainConfig(steps=2000, batch_size=16, steps_per_call=25, max_seconds=240.0),
+        shape_training=TrainConfig(
+            steps=5000, batch_size=16, steps_per_call=25, warmup_steps=20, max_seconds=960.0
+        ),
+        uncertainty_training=TrainConfig(
+            steps=2000, batch_size=16, steps_per_call=25, warmup_steps=20, max_seconds=240.0
+        ),
         data_time_budget_s=480.0,
         completion_input_points=512,
     )
@@ -138,10 +147,12 @@ def run_recipe(
     progress: bool = True,
     log=print,
     parts: tuple[str, ...] = PARTS,
+    resume: str | Path | None = None,
 ) -> dict:
     """Generate (or resume) the data, train and calibrate both networks, write checkpoints under
     out_dir/segmentation/<task> and out_dir/completion/<task> plus out_dir/training_<name>[_part].json.
     parts: a subset of PARTS, e.g. ("data",) first and then the two networks in parallel processes.
+    resume: a weights directory (as out_dir) whose checkpoints initialise the networks (continued training).
     Returns the report (timings, loss histories, validation metrics)."""
     for part in parts:
         if part not in PARTS:
@@ -183,6 +194,7 @@ def run_recipe(
             recipe.segmentation_training,
             train["seg_points"],
             train["seg_ids"],
+            init=_resumed(resume, "segmentation", recipe.segmentation),
             progress=bar and "segmentation",
         )
         report["timings_s"]["segmentation"] = history["seconds"]
@@ -210,6 +222,7 @@ def run_recipe(
             train["comp_partial"],
             train["comp_gt"],
             "shape",
+            init=_resumed(resume, "completion", recipe.completion),
             progress=bar and "completion",
             input_points=recipe.completion_input_points,
         )
@@ -248,6 +261,13 @@ def run_recipe(
     report["timings_s"]["total"] = time.perf_counter() - start
     _write_report(out_dir, recipe, report, suffix)
     return report
+
+
+def _resumed(resume: str | Path | None, kind: str, config):
+    if resume is None:
+        return None
+    params = load_checkpoint(Path(resume) / kind / config.task, kind, config=config)
+    return params.replace(config=config)
 
 
 def _write_report(out_dir: Path, recipe: Recipe, report: dict, suffix: str) -> None:
