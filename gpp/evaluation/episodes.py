@@ -777,11 +777,15 @@ class _Runner:
         hand: np.ndarray,
     ) -> bool:
         """The arm (shoulder..wrist links) clear of the objects except the grasped one, fixtures, table."""
-        from gpp.geometry.antipodal import _inside, hand_columns
         from gpp.robot.collision import make_obstacles
 
-        half = self.cost_config.antipodal.half_extents
-        others = [pts for pts, _ in clouds if not np.any(np.asarray(_inside(hand_columns(hand, pts), half)))]
+        half = np.asarray(self.cost_config.antipodal.half_extents)
+        hand_from_world = np_invert(np.asarray(hand, np.float64))
+        others = [
+            pts
+            for pts, _ in clouds
+            if not np.any(np.all(np.abs(np_apply(hand_from_world, pts)) <= half, axis=1))
+        ]
         obstacles = make_obstacles([fixtures, *others])
         return bool(_ARM_FREE(np.asarray(q, np.float32), obstacles, self.collision))
 
