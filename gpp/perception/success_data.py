@@ -24,6 +24,7 @@ import numpy as np
 
 from gpp import frames
 from gpp.errors import GppError, unknown_name
+from gpp.geometry.grasps import GraspSamplerConfig
 from gpp.perception.success import GRASP_POINTS, grasp_encoding, place_encoding
 
 PERCEPTION_MODES = ("full", "gt_segmentation")
@@ -77,7 +78,10 @@ def _normals(points: jax.Array) -> jax.Array:
     return estimate_normals(points, jnp.ones(points.shape[0], bool))
 
 
-_OVERSAMPLE = 4  # grasps sampled per grasp kept (many sampled hands reach below the table)
+_OVERSAMPLE = 3  # grasps sampled per grasp kept (many sampled hands reach below the table)
+# Few, smaller sampler rounds: blobby completions admit many pairs but accept few hands, and the default
+# 8 rounds of up to 16384 candidates cost tens of seconds per object on a CPU worker.
+_SAMPLER = GraspSamplerConfig(max_rounds=3, max_batch=4096)
 
 
 @jax.jit
@@ -190,7 +194,7 @@ def scene_samples(
             # Only grasps the planner could execute: its feasibility test rejects hands below the table
             # (the arm/IK tests are the planner's, not perception's). Oversample, keep the first n.
             size = config.grasps_per_object
-            sampled = sample_grasps(points, normals, _OVERSAMPLE * size, rng).world_from_hand
+            sampled = sample_grasps(points, normals, _OVERSAMPLE * size, rng, _SAMPLER).world_from_hand
             above = ~np.asarray(_below_table(_pad_poses(sampled, _OVERSAMPLE * size)))[: len(sampled)]
             hands = sampled[above][:size]
             g = len(hands)
@@ -215,13 +219,14 @@ def scene_samples(
             rows, labels = [], []
             for placed_from_current in placed_from_cloud:
                 pose = placed_from_current @ poses[gt_id]
-                # The executed release raises a placed object out of the table (as the episodes do);
-                # a completion that is too short leaves the true object above the table and it drops.
+                # The true object is set down on the table at the placement's orientation (raised out of
+                # it or lowered onto it): the label is whether that resting pose is stable, not whether
+                # the completion's bottom was at the true height (a release a few mm high just drops).
                 low = np_apply(pose, np.asarray(gt[gt_id][0], np.float64))[:, 2].min()
-                pose[2, 3] += max(0.0, frames.TABLE_Z - low)
+                pose[2, 3] += frames.TABLE_Z - low
                 rows.append(pose)
                 placed = np_apply(placed_from_current, true_points)
-                placed[:, 2] += max(0.0, frames.TABLE_Z - low)
+                placed[:, 2] += frames.TABLE_Z - low
                 labels.append(bool(is_stable_geometric(placed, table_z=frames.TABLE_Z)))
             models.append(scene.objects[gt_id])
             world_poses.append(np.stack(rows))

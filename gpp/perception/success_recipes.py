@@ -26,8 +26,8 @@ class SPRecipe:
 
     name: str
     task: str = "packing"
-    shards: tuple[int, int, int, int] = (256, 24, 48, 48)
-    scenes_per_shard: int = 2
+    shards: tuple[int, int, int, int] = (320, 32, 64, 64)
+    scenes_per_shard: int = 1
     grasps_per_object: int = 32
     places_per_object: int = 4
     perception: str = "full"
