@@ -2,6 +2,7 @@
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from gpp.robot import HOME_Q, Infeasible, feasibility_matrix, feasibility_matrix_detailed, make_obstacles
 from gpp.robot.collision import DEFAULT_COLLISION
@@ -80,3 +81,18 @@ def test_reasons_and_reference_configuration():
     )
     assert np.array_equal(feasible, feasible_2)
     assert np.all(q_2[feasible][:, 5] > q[feasible][:, 5] - 1e-5)
+
+
+@pytest.mark.slow
+def test_gathered_arm_checks_equal_checking_every_solution():
+    grasps, places, obstacles = _scene()
+    # 12 x 4 pairs x 8 solutions = 384 entries; a buffer of 256 (the smallest rung) vs no buffer at all.
+    gathered = feasibility_matrix_detailed(
+        grasps, places, obstacles, jnp.asarray(HOME_Q), arm_check_fractions=(1e-9,)
+    )
+    everything = feasibility_matrix_detailed(
+        grasps, places, obstacles, jnp.asarray(HOME_Q), arm_check_fractions=()
+    )
+    for a, b in zip(gathered, everything, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert np.asarray(gathered[0]).any()
