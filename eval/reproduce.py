@@ -30,9 +30,8 @@ class Args:
     out: Path = Path("runs/reproduce")  # reports <table id>.md/.csv/.png/.json; results under OUT/results
     episodes: int = 200  # episodes per column (the paper: 2,000 canonical, 200-230 packing)
     seed: int = 0  # episode seeds start here
-    from_results: Path | None = (
-        None  # build the tables from these JSONL results (file or folder); run nothing
-    )
+    from_results: Path | None = None
+    """Build the tables from these JSONL results (a file or a folder of *.jsonl); run nothing."""
 
 
 def _runner():
