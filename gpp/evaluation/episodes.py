@@ -30,8 +30,7 @@ import numpy as np
 from gpp import frames
 from gpp.errors import GppError, unknown_name
 from gpp.evaluation.results import ResultsLog, episode_record, step_record
-from gpp.planning.components import RobotFeasibility, RobotMotion
-from gpp.planning.regrasp import MotionResult, ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
+from gpp.planning.regrasp import ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
 from gpp.sim.physics import PhysicsConfig, resolve_backend, simulate
 from gpp.sim.scenes import Scene, SceneConfig, make_scenes
 from gpp.sim.world import World, WorldConfig
@@ -213,66 +212,12 @@ _MOTION_LOCK = threading.Lock()
 
 
 def task_collision_config(task: str) -> Any:
-    """The robot's collision settings for a task: the packing box is an obstacle only where it exists.
-
-    (gpp.robot's default always checks the box, whose floor covers the canonical goal at (-0.39, 0).)
-    """
+    """The robot's collision settings for a task (the arm judge): the packing box only where it exists
+    (its floor covers the canonical goal at (-0.39, 0)); the planner's components do the same
+    (`ComponentOptions.for_task`)."""
     from gpp.robot.collision import CollisionConfig
 
     return CollisionConfig(packing_box=task == "packing")
-
-
-class _TaskFeasibility(RobotFeasibility):
-    """`RobotFeasibility` with the task's collision settings."""
-
-    def __init__(self, collision: Any, q_reference: Any) -> None:
-        super().__init__(q_reference)
-        self.collision = collision
-
-    def __call__(
-        self, obj_from_hand: np.ndarray, world_from_obj: np.ndarray, obstacles: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        from gpp.robot.feasibility import feasibility_matrix
-
-        feasible, q = feasibility_matrix(
-            np.asarray(obj_from_hand, np.float32),
-            np.asarray(world_from_obj, np.float32),
-            self.obstacles(obstacles),
-            self.q_reference,
-            config=self.collision,
-        )
-        return np.asarray(feasible), np.asarray(q)
-
-
-class _TaskMotion(RobotMotion):
-    """`RobotMotion` with the task's collision settings (one checker per scene and held-object size)."""
-
-    def __init__(self, feasibility: RobotFeasibility, collision: Any) -> None:
-        super().__init__(feasibility)
-        self.collision = collision
-
-    def __call__(
-        self, q_from: np.ndarray, q_to: np.ndarray, obstacles: np.ndarray, held: np.ndarray | None
-    ) -> MotionResult:
-        import jax.numpy as jnp
-
-        from gpp.robot.motion import StateChecker, plan_motion
-
-        voxelised = self.feasibility.obstacles(obstacles)
-        per_scene = self._checkers.get(obstacles, dict)
-        slot = -1 if held is None else len(held)
-        checker = per_scene.get(slot)
-        if checker is None:
-            checker = StateChecker(
-                voxelised, self.collision, attached_hand=held, batch=self.config.segment_batch
-            )
-            per_scene[slot] = checker
-        elif held is not None:
-            checker.attached = jnp.asarray(held, jnp.float32)
-        plan = plan_motion(
-            q_from, q_to, voxelised, self.config, self.collision, attached_hand=held, checker=checker
-        )
-        return MotionResult(bool(plan.found), np.asarray(plan.waypoints))
 
 
 def _components(config: EpisodeConfig, sp: Any) -> Any:
@@ -281,20 +226,14 @@ def _components(config: EpisodeConfig, sp: Any) -> Any:
     from gpp.planning.components import ComponentOptions, default_components
 
     cost_config = task_cost_config(config.task_config())
-    options = ComponentOptions(
+    options = ComponentOptions.for_task(
+        config.task,
         cost_config=cost_config,
         grasp_sampler=dataclasses.replace(GraspSamplerConfig(), antipodal=cost_config.antipodal),
         motion_planning=config.motion_planning,
         task_weight=config.goal_weight(),
     )
     components = default_components(config.cost, options, sp=sp)
-    collision = task_collision_config(config.task)
-    feasibility = _TaskFeasibility(collision, options.q_start)
-    components = dataclasses.replace(
-        components,
-        feasibility=feasibility,
-        plan_motion=_TaskMotion(feasibility, collision) if config.motion_planning else None,
-    )
     if components.plan_motion is not None:
         motion = components.plan_motion
 
