@@ -664,9 +664,8 @@ def _resolve(
         stats.host += time.perf_counter() - start
         if not result.found or not unknown:
             return result
-        _check_entries(
-            og, _entry_batch(og, result.cells, unknown, config.feasibility_batch), components, stats
-        )
+        entries = _entry_batch(og, result.cells, unknown, config.feasibility_batch)
+        _check_entries(og, entries, components, stats, config.feasibility_batch)
 
 
 def _entry_batch(
@@ -693,36 +692,23 @@ def _entry_batch(
     return np.array(list(chosen), dtype=np.int64).reshape(-1, 2)
 
 
-def _check_entries(og: _ObjectGraph, entries: np.ndarray, components: Components, stats: _Stats) -> None:
-    """Run the feasibility test on (B, 2) entries as one static-shape call of `feasibility_batch` hands."""
+def _check_entries(
+    og: _ObjectGraph, entries: np.ndarray, components: Components, stats: _Stats, size: int
+) -> None:
+    """Run the feasibility test on (B <= size, 2) entries as one call of exactly `size` hands (padding
+    repeats the first), so the jitted test compiles once."""
     start = time.perf_counter()
     grasps, columns = entries[:, 0], entries[:, 1]
-    world_from_hand = og.column_poses[columns] @ og.obj_from_hand[grasps]
+    padded = np.tile(og.column_poses[columns[0]] @ og.obj_from_hand[grasps[0]], (size, 1, 1))
+    padded[: len(entries)] = og.column_poses[columns] @ og.obj_from_hand[grasps]
     stats.host += time.perf_counter() - start
-    _check_hands(og, grasps, columns, world_from_hand, components, stats, len(entries))
-
-
-def _check_hands(
-    og: _ObjectGraph,
-    grasps: np.ndarray,
-    columns: np.ndarray,
-    world_from_hand: np.ndarray,
-    components: Components,
-    stats: _Stats,
-    size: int,
-) -> None:
-    batch = max(size, 1)
-    padded = np.tile(np.eye(4), (batch, 1, 1))
-    padded[: len(world_from_hand)] = world_from_hand
-    if len(world_from_hand):
-        padded[len(world_from_hand) :] = world_from_hand[0]
     feasible, q = _timed(stats, "feasibility", components.feasibility, padded, np.eye(4)[None], og.obstacles)
-    feasible = np.asarray(feasible, dtype=bool).reshape(batch)[: len(grasps)]
-    q = np.asarray(q, dtype=np.float32).reshape(batch, 6)[: len(grasps)]
+    feasible = np.asarray(feasible, dtype=bool).reshape(size)[: len(entries)]
+    q = np.asarray(q, dtype=np.float32).reshape(size, 6)[: len(entries)]
     og.feasible[grasps, columns] = feasible
     og.q[grasps, columns] = q
     og.known[grasps, columns] = True
-    stats.counts["entries_checked"] += len(grasps)
+    stats.counts["entries_checked"] += len(entries)
     stats.counts["feasibility_calls"] += 1
 
 

@@ -215,3 +215,19 @@ def test_each_cost_preset_picks_the_plan_its_estimates_favour():
     assert steps["mc"] == 2 and steps["cu"] == 2  # direct grasps look good to them (CU: places look bad)
     assert steps["gq"] > 2 and steps["sp"] > 2  # they regrasp to avoid the poor direct grasps
     assert steps["mc+gq"] > 2  # the GQ term dominates the sum
+
+
+def test_lazy_feasibility_calls_have_one_static_shape():
+    shapes = []
+    base = make_components()
+
+    def recording(obj_from_hand, world_from_obj, obstacles):
+        shapes.append((obj_from_hand.shape, world_from_obj.shape))
+        return base.feasibility(obj_from_hand, world_from_obj, obstacles)
+
+    components = dataclasses.replace(base, feasibility=recording)
+    config = dataclasses.replace(SMALL, feasibility_batch=24)
+    for goal in (upside_down_at(*CANONICAL_GOAL_XY), upright_at(3.0, 0.0)):
+        plan_regrasp([box_object()], [(goal, 0.0, 0)], np.zeros((0, 3)), components, config, key=2)
+    assert len(shapes) > 2
+    assert set(shapes) == {((24, 4, 4), (1, 4, 4))}
