@@ -37,6 +37,8 @@ class Args:
     """Gaussian depth noise [m] (0: exact sensor)."""
     dropout: float = 0.0
     """Probability that a pixel returns no point."""
+    robot: bool = False
+    """Draw the UR5 and gripper (at its home configuration) in the scene picture."""
 
 
 def save_cloud(cloud, path: Path) -> None:
@@ -44,8 +46,11 @@ def save_cloud(cloud, path: Path) -> None:
     np.savez_compressed(path, points=cloud.points, ids=cloud.ids, normals=cloud.normals, view=cloud.view)
 
 
-def save_picture(scene, cloud, path: Path) -> None:
-    """PNG of the cloud coloured by object id: top view (x-y) and side view (x-z), world frame."""
+def save_picture(scene, cloud, path: Path, robot_q: np.ndarray | None = None) -> None:
+    """PNG of the cloud coloured by object id: top view (x-y) and side view (x-z), world frame.
+
+    robot_q: (6,) UR5 configuration [rad] to draw the arm at, or None for no arm.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,6 +68,10 @@ def save_picture(scene, cloud, path: Path) -> None:
         depth = cloud.points[pick, 2] if b == 1 else -cloud.points[pick, 1]
         pick = pick[np.argsort(depth)]  # draw points nearer the viewer last
         ax.scatter(cloud.points[pick, 0], cloud.points[pick, b], c=rgb[pick], s=2.0, linewidths=0)
+        if robot_q is not None:
+            from gpp.robot.draw import draw_arm
+
+            draw_arm(ax, robot_q, plane="xy" if b == 1 else "xz")
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]" if b == 1 else "z [m]")
@@ -99,11 +108,16 @@ def run(args: Args) -> int:
     source = args.objects if args.objects is not None else args.split
     scenes = make_scenes(args.task, source, args.batch, args.seed, config, show_progress=True)
     clouds = render_clouds(scenes, camera)
+    robot_q = None
+    if args.robot:
+        from gpp.robot.kinematics import HOME_Q
+
+        robot_q = np.asarray(HOME_Q, dtype=np.float64)
     for index, (scene, cloud) in enumerate(zip(scenes, clouds, strict=True)):
         folder = Path(args.out) if args.batch == 1 else Path(args.out) / f"scene_{index:03d}"
         save_scene(scene, folder, camera_json(scene.task, camera))
         save_cloud(cloud, folder / "cloud.npz")
-        save_picture(scene, cloud, folder / "scene.png")
+        save_picture(scene, cloud, folder / "scene.png", robot_q=robot_q)
         counts = ", ".join(f"{o.name}: {int((cloud.ids == i).sum())}" for i, o in enumerate(scene.objects))
         print(f"{folder}: {len(cloud.points)} points ({counts}; fixtures: {int((cloud.ids < 0).sum())})")
     return 0

@@ -35,3 +35,22 @@ def test_scene_command_errors(tmp_path, capsys):
     assert "is not a folder" in capsys.readouterr().err
     assert cli.main(["scene", "--backend", "bullet", "--task", "blocks", "--out", str(tmp_path)]) == 1
     assert "valid backends: auto, mjx, mujoco" in capsys.readouterr().err
+
+
+def test_scene_command_robot_draws_the_arm(tmp_path):
+    import types
+
+    import matplotlib.image as mpimg
+
+    from gpp.commands.scene import save_picture
+
+    out = tmp_path / "robot"
+    assert cli.main(["scene", "--task", "blocks", "--seed", "3", "--out", str(out), "--robot"]) == 0
+    scene = load_scene(out)
+    with np.load(out / "cloud.npz", allow_pickle=False) as data:
+        cloud = types.SimpleNamespace(**{k: data[k] for k in ("points", "ids", "normals", "view")})
+    save_picture(scene, cloud, tmp_path / "no_robot.png")
+    with_arm, without = mpimg.imread(out / "scene.png"), mpimg.imread(tmp_path / "no_robot.png")
+    assert with_arm.shape == without.shape
+    # the arm covers a visible part of the picture
+    assert np.mean(np.any(np.abs(with_arm - without) > 0.05, axis=-1)) > 0.01
