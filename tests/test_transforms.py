@@ -30,7 +30,8 @@ def test_invert_and_apply():
 
 
 def test_pose_from_xyz_quat_rejects_bad_input():
-    np.testing.assert_allclose(tf.np_pose_from_xyz_quat([1, 2, 3, 1, 0, 0, 0]), tf.np_pose(np.eye(3), [1, 2, 3]))
+    expected = tf.np_pose(np.eye(3), [1, 2, 3])
+    np.testing.assert_allclose(tf.np_pose_from_xyz_quat([1, 2, 3, 1, 0, 0, 0]), expected)
     with pytest.raises(ValueError, match="7 finite numbers"):
         tf.np_pose_from_xyz_quat([1, 2, 3])
     with pytest.raises(ValueError, match="non-zero quaternion"):
