@@ -111,25 +111,29 @@ def load_checkpoint(
     _, init = _KINDS[kind]
     params = jax.eval_shape(lambda: init(stored))
     expected = nnx.to_pure_dict(params.state)
+    check_params_match(expected, restored, params_file, path / "config.json")
+    arrays = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), restored)
+    state = params.state
+    nnx.replace_by_pure_dict(state, arrays)
+    return params.replace(state=state)
+
+
+def check_params_match(expected: Any, restored: Any, params_file: Path, config_file: Path) -> None:
+    """Raise GppError unless `restored` (msgpack dict) has exactly the arrays and shapes of `expected`."""
     flat_expected = dict(_flatten(expected))
     flat_restored = dict(_flatten(restored))
     if set(flat_expected) != set(flat_restored):
         missing = sorted(set(flat_expected) - set(flat_restored))[:3]
         extra = sorted(set(flat_restored) - set(flat_expected))[:3]
         raise GppError(
-            f"{params_file} does not match {path / 'config.json'}: missing arrays {missing}, "
-            f"unexpected arrays {extra}"
+            f"{params_file} does not match {config_file}: missing arrays {missing}, unexpected arrays {extra}"
         )
     for key, leaf in flat_expected.items():
         if tuple(np.shape(flat_restored[key])) != tuple(leaf.shape):
             raise GppError(
-                f"{params_file} does not match {path / 'config.json'}: array {key} has shape "
+                f"{params_file} does not match {config_file}: array {key} has shape "
                 f"{np.shape(flat_restored[key])}, the config implies {tuple(leaf.shape)}"
             )
-    arrays = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), restored)
-    state = params.state
-    nnx.replace_by_pure_dict(state, arrays)
-    return params.replace(state=state)
 
 
 def _flatten(tree: Any, prefix: str = "") -> list[tuple[str, Any]]:

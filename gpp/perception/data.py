@@ -392,25 +392,32 @@ def load_dataset(
 
     partial: skip missing shards (a generation stopped by its time budget) instead of failing.
     """
+    return read_shards(directory, max_shards, partial, what="perception dataset")
+
+
+def read_shards(
+    directory: str | Path, max_shards: int | None, partial: bool, what: str
+) -> dict[str, np.ndarray]:
+    """Shared reader of sharded datasets (`dataset.json` + `shard_<i>.npz`); `what` names it in errors."""
     directory = Path(directory)
     manifest = directory / "dataset.json"
     if not manifest.is_file():
-        raise GppError(f"not a perception dataset (no {manifest})")
+        raise GppError(f"{directory} is not a {what} directory (no {manifest})")
     config = json.loads(manifest.read_text())
     count = config["num_shards"] if max_shards is None else min(max_shards, config["num_shards"])
     parts: dict[str, list[np.ndarray]] = {}
     for index in range(count):
         path = _shard_path(directory, index)
-        if not path.is_file() and partial:
-            continue
         if not path.is_file():
-            raise GppError(f"dataset shard missing: {path} (resume generation to complete it)")
+            if partial:
+                continue
+            raise GppError(f"{what} shard missing: {path} (resume generation to complete it)")
         try:
             with np.load(path, allow_pickle=False) as shard:
                 for key in shard.files:
                     parts.setdefault(key, []).append(shard[key])
         except (OSError, ValueError) as error:
-            raise GppError(f"cannot read dataset shard {path}: {error}") from error
+            raise GppError(f"cannot read {what} shard {path}: {error}") from error
     if not parts:
-        raise GppError(f"dataset {directory} has no shards yet (run the generator)")
+        raise GppError(f"{what} {directory} has no shards yet (run the generator)")
     return {key: np.concatenate(values) for key, values in parts.items()}

@@ -22,7 +22,12 @@ from flax import nnx, serialization, struct
 from gpp.errors import GppError, unknown_name
 from gpp.geometry.antipodal import hand_columns
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
-from gpp.perception.checkpoint import WEIGHTS_DIR, _config_from_json, _config_to_json, _flatten
+from gpp.perception.checkpoint import (
+    WEIGHTS_DIR,
+    _config_from_json,
+    _config_to_json,
+    check_params_match,
+)
 from gpp.perception.pointnet import PCNEncoder, SharedMLP
 
 KINDS = ("grasp", "place")
@@ -254,21 +259,7 @@ def load_success(path: str | Path, expected_kind: str | None = None) -> SuccessP
     except Exception as error:  # msgpack raises several unrelated types on corrupt data
         raise GppError(f"cannot read SP network params {params_file}: {error!r}") from error
     params = jax.eval_shape(lambda: init_success(config))
-    flat_expected = dict(_flatten(nnx.to_pure_dict(params.state)))
-    flat_restored = dict(_flatten(restored))
-    if set(flat_expected) != set(flat_restored):
-        missing = sorted(set(flat_expected) - set(flat_restored))[:3]
-        extra = sorted(set(flat_restored) - set(flat_expected))[:3]
-        raise GppError(
-            f"{params_file} does not match {path / 'config.json'}: missing arrays {missing}, "
-            f"unexpected arrays {extra}"
-        )
-    for key, leaf in flat_expected.items():
-        if tuple(np.shape(flat_restored[key])) != tuple(leaf.shape):
-            raise GppError(
-                f"{params_file} does not match {path / 'config.json'}: array {key} has shape "
-                f"{np.shape(flat_restored[key])}, the config implies {tuple(leaf.shape)}"
-            )
+    check_params_match(nnx.to_pure_dict(params.state), restored, params_file, path / "config.json")
     state = params.state
     nnx.replace_by_pure_dict(state, jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), restored))
     return params.replace(state=state)

@@ -420,25 +420,6 @@ def load_sp_dataset(
 ) -> dict[str, np.ndarray]:
     """Concatenated shards of an SP dataset directory (allow_pickle=False); errors name the missing file.
     partial: skip missing shards (a generation stopped by its time budget)."""
-    directory = Path(directory)
-    manifest = directory / "dataset.json"
-    if not manifest.is_file():
-        raise GppError(f"not an SP dataset (no {manifest})")
-    config = json.loads(manifest.read_text())
-    count = config["num_shards"] if max_shards is None else min(max_shards, config["num_shards"])
-    parts: dict[str, list[np.ndarray]] = {}
-    for index in range(count):
-        path = _shard_path(directory, index)
-        if not path.is_file():
-            if partial:
-                continue
-            raise GppError(f"SP dataset shard missing: {path} (resume generation to complete it)")
-        try:
-            with np.load(path, allow_pickle=False) as shard:
-                for key in shard.files:
-                    parts.setdefault(key, []).append(shard[key])
-        except (OSError, ValueError) as error:
-            raise GppError(f"cannot read SP dataset shard {path}: {error}") from error
-    if not parts:
-        raise GppError(f"SP dataset {directory} has no shards yet (run the generator)")
-    return {key: np.concatenate(values) for key, values in parts.items()}
+    from gpp.perception.data import read_shards
+
+    return read_shards(directory, max_shards, partial, what="SP dataset")
