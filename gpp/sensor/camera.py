@@ -1,9 +1,10 @@
 """The simulated depth camera of DESIGN.md: world-frame clouds of visible surfaces, object ids, normals.
 
 A pinhole camera (128 x 128 px, focal 220 px, principal point 64) 0.70 m above the table looks straight
-down at each of the task's view centres (the workspace; packing adds the box). Each pixel-centre ray returns
-its first hit among the scene's triangles: the objects' full meshes (id = object index) and the fixtures
-(id -1); points within 5 mm of the table are removed (the table itself is never returned).
+down at each of the task's view centres (the workspace; packing adds the box, blocks the row). Each
+pixel-centre ray returns its first hit among the scene's triangles: the objects' full meshes (id = object
+index) and the fixtures (id -1); points within 5 mm of the table are removed (the table itself is never
+returned).
 
 The batched kernel is exact ray casting organised like a rasteriser: every triangle tests the rays of a
 fixed S x S pixel window around its projection (meshes are pre-subdivided so that every triangle fits its
@@ -34,6 +35,11 @@ FIXTURE_ID = -1  # ground-truth id of table, box and coaster points
 _PAD_ID = -2  # padding triangles; never hit
 METHODS = ("raster", "bruteforce")
 BACKENDS = ("auto", "jax", "embree")
+# Views a task gets besides its layout's (gpp.sim.world.TaskLayout.view_centres_xy), centres on the table [m].
+# Blocks: the row (gpp.tasks.blocks: x in [-0.48, -0.30], from y = -0.18 along +y) lies outside the workspace
+# view, and blocks placed there must be seen, as obstacles and as the row's end. A view centred on the row
+# area covers +-0.183 m at the height of the tallest standing block (0.07 m): (0.70 - 0.07) * 64 / 220.
+EXTRA_VIEW_CENTRES_XY: dict[str, tuple[tuple[float, float], ...]] = {"blocks": ((-0.39, 0.0),)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,10 +118,15 @@ class Cloud(NamedTuple):
     view: np.ndarray
 
 
+def view_centres_xy(task: str) -> tuple[tuple[float, float], ...]:
+    """Points on the table [m, world] the task's views look down at: its layout's, then the sensor's own."""
+    return tuple(task_layout(task).view_centres_xy) + EXTRA_VIEW_CENTRES_XY.get(task, ())
+
+
 def camera_views(task: str, config: CameraConfig = CameraConfig()) -> list[View]:
-    """The task's views: one per view centre of its layout, looking straight down."""
+    """The task's views: one per view centre (`view_centres_xy`), looking straight down."""
     views = []
-    for cx, cy in task_layout(task).view_centres_xy:
+    for cx, cy in view_centres_xy(task):
         pose = np.eye(4)
         pose[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # columns: cam axes
         pose[:3, 3] = (cx, cy, frames.TABLE_Z + config.height_above_table)

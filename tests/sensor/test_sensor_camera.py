@@ -36,6 +36,9 @@ def test_camera_geometry():
     assert np.allclose(view.world_from_camera[:3, 3], [0.39, 0.0, frames.TABLE_Z + 0.70])
     assert np.allclose(view.world_from_camera[:3, 2], [0, 0, -1])  # looks down
     assert len(C.camera_views("packing")) == 2
+    workspace, row = C.camera_views("blocks")  # the blocks row has its own view (as the packing box)
+    assert np.allclose(row.world_from_camera[:3, 3], [-0.39, 0.0, frames.TABLE_Z + 0.70])
+    assert np.allclose(row.world_from_camera[:3, :3], workspace.world_from_camera[:3, :3])
     rays = C.pixel_rays(C.CameraConfig())
     assert rays.shape == (128 * 128, 3) and np.allclose(rays[:, 2], 1.0)
     assert np.isclose(rays[:, 0].max(), 63.5 / 220.0)
