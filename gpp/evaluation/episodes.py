@@ -550,7 +550,7 @@ class _Runner:
         else:
             from gpp.perception.pipeline import perceive
 
-            first = cloud.view == 0  # the workspace view; packing's second view (the box) is obstacles
+            first = cloud.view == 0  # the workspace view; the other (packing box, blocks row) is obstacles
             obstacles.append(cloud.points[~first & ~fixture].astype(np.float64))
             perceived = perceive(
                 cloud.points[first],
