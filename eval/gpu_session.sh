@@ -1,29 +1,70 @@
 #!/usr/bin/env bash
-# One device call that (1) trains the shipped perception networks (train/perception_gpu_job.sh, time budgets
-# shortened to fit one 10-minute call) and (2) runs the GPU benchmarks that fit in the rest of the call.
-# Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and the completer's
-# params are split (rejoin with `cat params.part.* > params.msgpack`). Run from the repository root with
-# carry [".whl"] (see /work/shared/tools/gpu-wheels.sh embreex).
+# One device call (at most 10 minutes) running the stages named in $STAGES, in order, each within the time
+# left of the call (CALL_SECONDS, default 570):
+#   perception  train the shipped perception networks (train/perception_gpu_job.sh; budgets DATA_S, SEG_S,
+#               SHAPE_S, UNC_S seconds) -> $OUT/seg, $OUT/comp
+#   sp          generate SP data with the shipped perception weights and train both SP networks
+#               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp, $OUT/sp_eval.log
+#   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
+# Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and large params are
+# split (rejoin with `cat params.part.* > params.msgpack`). Run from the repository root with carry [".whl"]
+# (/work/shared/tools/gpu-wheels.sh embreex ompl==2.0.1). Example:
+#   STAGES="perception" DATA_S=110 SEG_S=170 SHAPE_S=140 UNC_S=30 bash eval/gpu_session.sh
 set -uo pipefail
 export MUJOCO_GL=disable  # no GL context is needed; the image's EGL is unusable from the wheels
 start=$(date +%s)
-bash train/perception_gpu_job.sh --data-time-budget-s 90 --segmentation-seconds 70 --shape-seconds 75 \
-  --uncertainty-seconds 20
-mkdir -p "$OUT/seg" "$OUT/comp"
-cp "$OUT"/weights/segmentation/packing/* "$OUT/seg/" 2>/dev/null
-cp "$OUT"/weights/completion/packing/config.json "$OUT/comp/" 2>/dev/null
-split -b 15M "$OUT"/weights/completion/packing/params.msgpack "$OUT/comp/params.part." 2>/dev/null
-rm -rf "$OUT/weights" "$OUT/eval_gpu" "$OUT/speed.log"
+stages=" ${STAGES:-perception costs robot} "
+call=${CALL_SECONDS:-570}
+left() { echo $(( call - ($(date +%s) - start) )); }
+quiet() { grep --line-buffered -v -i -e "warp" -e "^WARNING" -e "^$" -e "unstable"; }
+if ! python3 -c "import mujoco, flax, optax, trimesh, tyro, rich" 2>/dev/null; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
+fi
 export PYTHONPATH=/tmp/site:$PWD
-left=$(( ${CALL_SECONDS:-560} - ($(date +%s) - start) ))
-echo "== benchmarks with ${left}s left"
-if [ "${BENCH_COSTS:-1}" = 1 ] && [ "$left" -gt 40 ]; then
-  timeout $(( left * 6 / 10 )) python3 eval/bench_costs.py --throughput-grasps 10000 --throughput-samples 256 \
-    --reference-fraction 0.1 --no-normals --repeats 3 --out "$OUT/bench_costs_gpu.json" 2>&1 | grep -v -i warp
+export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
+
+flatten() {  # flatten <checkpoint dir> <target dir>: config.json + params (split when over 15 MB)
+  mkdir -p "$2"
+  cp "$1"/config.json "$2/" 2>/dev/null || return 0
+  if [ "$(stat -c %s "$1"/params.msgpack)" -gt 15000000 ]; then
+    split -b 15M "$1"/params.msgpack "$2/params.part."
+  else
+    cp "$1"/params.msgpack "$2/"
+  fi
+}
+
+if [[ $stages == *" perception "* ]]; then
+  bash train/perception_gpu_job.sh --data-time-budget-s "${DATA_S:-90}" --segmentation-seconds "${SEG_S:-70}" \
+    --shape-seconds "${SHAPE_S:-75}" --uncertainty-seconds "${UNC_S:-20}"
+  flatten "$OUT"/weights/segmentation/packing "$OUT/seg"
+  flatten "$OUT"/weights/completion/packing "$OUT/comp"
+  rm -rf "$OUT/weights" "$OUT/eval_gpu" "$OUT/speed.log"
 fi
-left=$(( ${CALL_SECONDS:-570} + 10 - ($(date +%s) - start) ))
-if [ "${BENCH_ROBOT:-1}" = 1 ] && [ "$left" -gt 30 ]; then
-  timeout "$left" python3 eval/bench_robot.py --motion-queries 5 --reference-pairs 24 \
-    --out "$OUT/bench_robot_gpu.json" 2>&1 | grep -v -i warp
+if [[ $stages == *" sp "* ]]; then
+  XLA_PYTHON_CLIENT_MEM_FRACTION=0.7 timeout "$(left)" python3 train/sp_train.py --recipe full \
+    --workers "$(nproc)" --data-dir /tmp/spdata --out /tmp/sp --data-budget-s "${SP_DATA_S:-230}" \
+    --train-seconds "${SP_TRAIN_S:-60}" 2>&1 | quiet | tee "$OUT/sp_job.log" | tail -40
+  flatten /tmp/sp/weights/sp_grasp/default "$OUT/spg"
+  flatten /tmp/sp/weights/sp_place/default "$OUT/spp"
+  cp /tmp/sp/eval/*.json "$OUT/spg/" 2>/dev/null
 fi
+bench() {  # bench <name> <share of the time left, percent> <output suffix> <args...>
+  local name=$1 share=$2 suffix=$3 budget
+  shift 3
+  budget=$(( $(left) * share / 100 ))
+  if [[ $stages == *" $name "* ]] && [ "$budget" -gt 20 ]; then
+    echo "== bench_$name $suffix (${budget}s)"
+    timeout "$budget" python3 "eval/bench_$name.py" "$@" --out "$OUT/bench_${name}${suffix}_gpu.json" 2>&1 | quiet
+  fi
+}
+sp_cost=""
+[ -f assets/weights/sp_grasp/default/config.json ] && sp_cost=sp
+bench sim 45 "" --batches 1 16 256 4096 --max-hull-vertices 16 --iterations 4
+bench robot 40 "" --motion-queries 20 --reference-pairs 24
+# all costs jitted, then the NumPy-reference planner on the cheap-to-reference costs (mc's loop: ~7 s/iteration)
+bench planner 35 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
+bench planner 40 _ref --objects 1 --costs step gq cu
+bench episodes 100 "" --episodes 32 --batch 16 --iterations 20 --grasps 500 --places 3
+bench costs 100 "" --throughput-grasps 10000 --throughput-samples 256 --reference-fraction 0.1 --no-normals \
+  --repeats 3
 ls -la "$OUT" "$OUT"/*
