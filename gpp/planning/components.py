@@ -58,20 +58,71 @@ NO_PACKING_BOX = CollisionConfig(packing_box=False)  # canonical, bottles, block
 _SAMPLE_SHAPES = jax.jit(sample_shapes, static_argnames=("config",))
 
 
+COLLISION_CHUNK = 1024  # candidate poses per hand-collision call (one compiled shape)
+ANTIPODAL_CHUNK = 256  # collision-free candidates per antipodal call (one compiled shape)
+
+
+@functools.partial(jax.jit, static_argnames=("gripper",))
+def _hand_hits(voxels, voxel_mask, poses, gripper):
+    """(B,) the finger/palm boxes hit the voxelised cloud (`gpp.geometry.collision.hand_collides`)."""
+    return jax.vmap(lambda pose: hand_collides(voxels, voxel_mask, pose, gripper))(poses)
+
+
 @functools.partial(jax.jit, static_argnames=("config",))
-def _grasps_ok(points, normals, mask, voxels, voxel_mask, poses, config: AntipodalConfig):
-    """(B,) antipodal and collision-free: `gpp.geometry.grasps`' check without the contact indices, which
-    the planner does not use and which cost ~10x the test itself when computed."""
-
-    def one(pose):
-        antipodal = antipodal_test(points, normals, mask, pose, config).antipodal
-        return antipodal & ~hand_collides(voxels, voxel_mask, pose, config.gripper)
-
-    return jax.vmap(one)(poses)
+def _antipodal_ok(points, normals, mask, poses, config: AntipodalConfig):
+    """(B,) antipodal on the cloud (`antipodal_test(...).antipodal`, without the contact indices, which
+    the planner does not use and which cost ~10x the test itself when computed)."""
+    return jax.vmap(lambda pose: antipodal_test(points, normals, mask, pose, config).antipodal)(poses)
 
 
 def _bucket(n: int) -> int:
     return max(64, 1 << int(np.ceil(np.log2(max(n, 1)))))
+
+
+def _chunked(fn: Any, poses: np.ndarray, chunk: int, *args: Any) -> np.ndarray:
+    """fn(*args, poses) over (B, 4, 4) float32 poses in calls of exactly `chunk` poses (the last padded
+    with identities), so that the jitted fn compiles once. -> (B,) bool."""
+    out = []
+    for start in range(0, len(poses), chunk):
+        block = poses[start : start + chunk]
+        if len(block) < chunk:
+            block = np.concatenate([block, np.tile(np.eye(4, dtype=np.float32), (chunk - len(block), 1, 1))])
+        out.append(np.asarray(fn(*args, block)))
+    return np.concatenate(out)[: len(poses)] if out else np.zeros(0, bool)
+
+
+def check_grasp_poses(
+    padded_points: np.ndarray,
+    padded_normals: np.ndarray,
+    mask: np.ndarray,
+    padded_voxels: np.ndarray,
+    voxel_mask: np.ndarray,
+    poses: np.ndarray,
+    config: AntipodalConfig,
+) -> np.ndarray:
+    """(B, 4, 4) candidate hand poses -> (B,) bool antipodal and collision-free, the check of
+    `gpp.geometry.grasps.check_grasps` in two stages: the hand-collision test (about 15x cheaper) on every
+    candidate, then the antipodal test only on the collision-free ones (13-50 % of them here). Same
+    answers as testing both on every candidate; fixed chunk shapes, so each kernel compiles once."""
+    poses = np.asarray(poses, np.float32)
+    free = ~_chunked(
+        functools.partial(_hand_hits, gripper=config.gripper),
+        poses,
+        COLLISION_CHUNK,
+        padded_voxels,
+        voxel_mask,
+    )
+    ok = np.zeros(len(poses), bool)
+    survivors = np.flatnonzero(free)
+    ok[survivors] = _chunked(
+        functools.partial(_antipodal_ok, config=config),
+        poses[survivors],
+        ANTIPODAL_CHUNK,
+        padded_points,
+        padded_normals,
+        mask,
+    )
+    return ok
 
 
 def sample_grasp_poses(
@@ -83,7 +134,8 @@ def sample_grasp_poses(
     config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
 ) -> np.ndarray:
     """`gpp.geometry.grasps.sample_grasps` without contacts: the same rounds and random draws, so the same
-    (<= n, 4, 4) hand poses for the same rng and pairs (tested), about 10x faster per round."""
+    (<= n, 4, 4) hand poses for the same rng and pairs (tested), checked by `check_grasp_poses` (collision
+    first, fixed shapes): about 40x faster per round than the geometry sampler here."""
     points = np.asarray(points, np.float32)
     normals = np.asarray(normals, np.float32)
     if n <= 0 or len(pairs) == 0:
@@ -103,14 +155,9 @@ def sample_grasp_poses(
         poses = hand_poses_from_pairs(
             points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
         )
-        size = _bucket(batch)
-        padded_poses = np.tile(np.eye(4, dtype=np.float32), (size, 1, 1))
-        padded_poses[:batch] = poses
-        ok = np.asarray(
-            _grasps_ok(
-                padded_points, padded_normals, mask, padded_voxels, voxel_mask, padded_poses, config.antipodal
-            )
-        )[:batch]
+        ok = check_grasp_poses(
+            padded_points, padded_normals, mask, padded_voxels, voxel_mask, poses, config.antipodal
+        )
         tested += batch
         kept.append(poses[ok][:missing])
         accepted += len(kept[-1])
