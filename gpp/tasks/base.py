@@ -72,6 +72,10 @@ class TaskState:
             return np.eye(4)
         return np.asarray(self.world_from_obj[index], dtype=np.float64)
 
+    def goal_from_displacement(self, index: int, displacement: np.ndarray, cost: float) -> Goal:
+        """The goal of cloud `index` that a (4, 4) world-frame `displacement` of its cloud reaches."""
+        return Goal(np.asarray(displacement, dtype=np.float64) @ self.frame(index), cost, index)
+
     def keep(self, index: int, world_from_obj: np.ndarray) -> np.ndarray:
         """(C,) bool: which of the (C, 4, 4) candidate goal poses of object `index` the goal filter keeps."""
         poses = np.asarray(world_from_obj, dtype=np.float64).reshape(-1, 4, 4)
@@ -116,7 +120,8 @@ class EpisodeTruth:
 class TaskConfig:
     """Numbers of DESIGN.md that differ between tasks; every task's config extends this.
 
-    Names follow DESIGN.md; the values here are overridden by each task's `default_config()`.
+    Names follow DESIGN.md. The defaults are the reference values of the paper's main tasks, canonical and
+    packing (reference code); each task's config declares only what differs (bottles and blocks most).
     """
 
     name: str = ""
@@ -125,7 +130,7 @@ class TaskConfig:
     object_set: str = "test1"  # default split or task object set
     segmentation_slots: int = 6  # BoNet instance slots K; reference code
     segmentation_threshold: float = 0.60  # points below this score are unlabeled; reference code
-    mc_segmentation_threshold: float = 0.80  # MC resamples points whose max probability is below this
+    mc_segmentation_threshold: float = 0.80  # MC resampling below this max probability; packing
     beta: float = 0.006  # m, completion "correct point" distance; reference code
     cone_half_angle_deg: float = 12.0  # antipodal friction cone half-angle; reference code
     planner_iterations: int = 20  # Algorithm 1 sampling iterations N; reference code

@@ -29,7 +29,8 @@ from gpp.tasks.base import (
     filter_goals,
     sort_goals,
 )
-from gpp.tasks.placement import rigid, yaw_rotation
+from gpp.tasks.placement import yaw_rotation
+from gpp.transforms import np_pose
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,7 +70,7 @@ def block_frame(cloud: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     rotation = world_from_box[:3, :3][:, order]
     if np.linalg.det(rotation) < 0:
         rotation[:, 2] = -rotation[:, 2]
-    return rigid(rotation, world_from_box[:3, 3]), np.asarray(extents)[order]
+    return np_pose(rotation, world_from_box[:3, 3]), np.asarray(extents)[order]
 
 
 def row_points(obstacles: np.ndarray, config: BlocksConfig) -> np.ndarray:
@@ -125,8 +126,8 @@ def plan_goals(
                     [config.row_start[0], row_end_y - moved[:, 1].min(), TABLE_Z - moved[:, 2].min()]
                 )
                 turn = rotation @ box_from_world[:3, :3]
-                displacement = rigid(turn, target - turn @ world_from_box[:3, 3])
-                goals.append(Goal(displacement @ state.frame(i), float(rank), i))
+                displacement = np_pose(turn, target - turn @ world_from_box[:3, 3])
+                goals.append(state.goal_from_displacement(i, displacement, float(rank)))
     return sort_goals(filter_goals(goals, state))
 
 

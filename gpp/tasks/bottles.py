@@ -29,7 +29,8 @@ from gpp.tasks.base import (
     check_obstacles,
     filter_goals,
 )
-from gpp.tasks.placement import rigid, rotation_between, yaw_rotation
+from gpp.tasks.placement import rotation_between, yaw_rotation
+from gpp.transforms import np_pose
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,7 +45,6 @@ class BottlesConfig(TaskConfig):
     segmentation_threshold: float = 0.75  # reference code
     mc_segmentation_threshold: float = 0.85  # reference code (bottles)
     beta: float = 0.007  # m; reference code
-    cone_half_angle_deg: float = 12.0  # reference code
     planner_iterations: int = 30  # reference code
     grasps_per_iteration: int = 100  # reference code
     temporary_places_per_iteration: int = 1  # reference code
@@ -185,11 +185,12 @@ def upright_displacement(
 ) -> np.ndarray:
     """(4, 4) world transform turning `axis` to +z, yawing by `yaw_rad` and moving `bottom` onto `target`."""
     rotation = yaw_rotation(yaw_rad) @ rotation_between(axis, np.array([0.0, 0.0, 1.0]))
-    return rigid(rotation, np.asarray(target) - rotation @ np.asarray(bottom))
+    return np_pose(rotation, np.asarray(target) - rotation @ np.asarray(bottom))
 
 
 def is_on_coaster(axis: np.ndarray, bottom: np.ndarray, coaster: Coaster, config: BottlesConfig) -> bool:
-    """Whether a perceived bottle (axis, bottom centre) stands on a coaster by the success criteria."""
+    """Whether a bottle (unit axis bottom to top, bottom centre; world) stands on a coaster by DESIGN.md's
+    success criteria: the planner asks it of perceived bottles, the judge of the ground truth."""
     upright = np.degrees(np.arccos(np.clip(axis[2], -1.0, 1.0))) <= config.upright_tolerance_deg
     centred = np.linalg.norm(bottom[:2] - coaster.top_centre[:2]) <= coaster.radius
     level = abs(bottom[2] - coaster.top_centre[2]) <= config.bottom_tolerance
@@ -231,7 +232,7 @@ def plan_goals(
             axis, bottom = axes[i]
             for yaw in rng.uniform(0.0, 2.0 * np.pi, config.yaw_goals):
                 displacement = upright_displacement(axis, bottom, coaster.top_centre, float(yaw))
-                goals.append(Goal(displacement @ state.frame(i), 0.0, i))
+                goals.append(state.goal_from_displacement(i, displacement, 0.0))
     return filter_goals(goals, state)
 
 
@@ -247,15 +248,13 @@ def judge(truth: EpisodeTruth, config: BottlesConfig | None = None) -> dict[str,
         raise ValueError("the bottles judge needs coaster_top_centres and coaster_radii")
     centres = np.asarray(truth.coaster_top_centres, dtype=np.float64).reshape(-1, 3)
     radii = np.asarray(truth.coaster_radii, dtype=np.float64).reshape(-1)
+    coasters = [Coaster(top_centre=c, radius=float(r)) for c, r in zip(centres, radii, strict=True)]
     placed = np.zeros(len(truth.world_from_model), dtype=bool)
-    used = np.zeros(len(centres), dtype=bool)
+    used = np.zeros(len(coasters), dtype=bool)
     for i, pose in enumerate(truth.world_from_model):
-        bottom = pose[:3, 3]
-        upright = np.degrees(np.arccos(np.clip(pose[2, 2], -1.0, 1.0))) <= config.upright_tolerance_deg
-        for j in range(len(centres)):
-            centred = np.linalg.norm(bottom[:2] - centres[j, :2]) <= radii[j]
-            level = abs(bottom[2] - centres[j, 2]) <= config.bottom_tolerance
-            if not used[j] and upright and centred and level:
+        # The model frame's z axis is the bottle's axis and its origin the bottom centre.
+        for j, coaster in enumerate(coasters):
+            if not used[j] and is_on_coaster(pose[:3, 2], pose[:3, 3], coaster, config):
                 placed[i] = used[j] = True
                 break
     return {

@@ -15,26 +15,17 @@ import numpy as np
 
 from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
 from gpp.tasks.base import EpisodeTruth, Goal, Task, TaskConfig, TaskState, check_clouds, filter_goals
-from gpp.tasks.placement import rigid
-from gpp.transforms import np_invert
+from gpp.transforms import np_invert, np_pose
 
 
 @dataclasses.dataclass(frozen=True)
 class CanonicalConfig(TaskConfig):
-    """Canonical task numbers (DESIGN.md unless noted)."""
+    """Canonical task numbers (DESIGN.md unless noted; the rest are TaskConfig's defaults)."""
 
     name: str = "canonical"
     scene: str = "canonical"
     n_objects: int = 5  # reference code
-    object_set: str = "test1"
-    segmentation_slots: int = 6  # reference code
-    segmentation_threshold: float = 0.60  # reference code
     mc_segmentation_threshold: float = 0.75  # reference code (canonical)
-    beta: float = 0.006  # m; reference code
-    cone_half_angle_deg: float = 12.0  # reference code
-    planner_iterations: int = 20  # reference code
-    grasps_per_iteration: int = 500  # reference code
-    temporary_places_per_iteration: int = 3  # reference code
     max_cycles: int = 1  # one attempt per episode; paper Sec. VI
     goal_xy: tuple[float, float] = CANONICAL_GOAL_XY  # m, world; reference code
     # Judge tolerances (ours; the paper reports only place execution for this task).
@@ -51,7 +42,7 @@ def default_config() -> CanonicalConfig:
 def goal_world_from_model(config: CanonicalConfig | None = None) -> np.ndarray:
     """(4, 4) the canonical goal pose of any object's model frame: identity rotation, origin on the table."""
     config = config or default_config()
-    return rigid(np.eye(3), np.array([config.goal_xy[0], config.goal_xy[1], TABLE_Z]))
+    return np_pose(np.eye(3), np.array([config.goal_xy[0], config.goal_xy[1], TABLE_Z]))
 
 
 def match_clouds_to_objects(
@@ -97,7 +88,7 @@ def plan_goals(
     goals = []
     for index, match in enumerate(matches):
         displacement = target @ np_invert(poses[match])
-        goals.append(Goal(world_from_obj=displacement @ state.frame(index), cost=0.0, object_index=index))
+        goals.append(state.goal_from_displacement(index, displacement, 0.0))
     return filter_goals(goals, state)
 
 

@@ -29,26 +29,17 @@ from gpp.tasks.base import (
     check_obstacles,
     sort_goals,
 )
-from gpp.tasks.placement import facet_down_rotation, support_facets
+from gpp.tasks.placement import facet_down_rotation, support_facets, yaw_rotation
 from gpp.transforms import np_random_rotation
 
 
 @dataclasses.dataclass(frozen=True)
 class PackingConfig(TaskConfig):
-    """Packing task numbers (DESIGN.md / reference code unless noted)."""
+    """Packing task numbers (DESIGN.md / reference code unless noted; the rest are TaskConfig's defaults)."""
 
     name: str = "packing"
     scene: str = "packing"
     n_objects: int = 6  # reference code
-    object_set: str = "test1"
-    segmentation_slots: int = 6  # reference code
-    segmentation_threshold: float = 0.60  # reference code
-    mc_segmentation_threshold: float = 0.80  # reference code (packing)
-    beta: float = 0.006  # m; reference code
-    cone_half_angle_deg: float = 12.0  # reference code
-    planner_iterations: int = 20  # reference code
-    grasps_per_iteration: int = 500  # reference code
-    temporary_places_per_iteration: int = 3  # reference code
     max_cycles: int = 6  # one perception-action cycle per object; reference code
     box_xy: tuple[float, float] = PACKING_BOX_XY  # m, world; reference code
     box_interior: tuple[float, float, float] = PACKING_BOX_INTERIOR  # m; reference code
@@ -147,11 +138,7 @@ def _rotations(downs: np.ndarray, count: int, rng: np.random.Generator) -> np.nd
     if len(downs) == 0:
         return np.array([np_random_rotation(rng) for _ in range(count)]).reshape(-1, 3, 3)
     chosen = downs[rng.integers(len(downs), size=count)]
-    yaw = rng.uniform(0.0, 2.0 * np.pi, count)
-    c, s = np.cos(yaw), np.sin(yaw)
-    yaws = np.zeros((count, 3, 3))
-    yaws[:, 0, 0], yaws[:, 0, 1], yaws[:, 1, 0], yaws[:, 1, 1], yaws[:, 2, 2] = c, -s, s, c, 1.0
-    return yaws @ chosen
+    return yaw_rotation(rng.uniform(0.0, 2.0 * np.pi, count)) @ chosen
 
 
 def sample_placements(
@@ -309,7 +296,7 @@ def plan_goals(
                 if len(picked) >= config.goals_per_object:
                     break
             chosen = picked[: config.goals_per_object]
-        goals += [Goal(displacements[k] @ frame, float(costs_cm[k]), index) for k in chosen]
+        goals += [state.goal_from_displacement(index, displacements[k], costs_cm[k]) for k in chosen]
     return sort_goals(goals)[: config.max_goals]
 
 

@@ -1,5 +1,6 @@
 """Host geometry the arrangement planners share: rotations between directions, yaw rotations and the stable
-support facets of a point cloud's convex hull (Tournassoud's centroid test, as in DESIGN.md).
+support facets of a point cloud's convex hull (Tournassoud's centroid test, as in DESIGN.md). Poses are built
+with gpp.transforms.np_pose.
 
 Plain NumPy/SciPy on one cloud at a time: arrangement planning is host code and handles a few objects.
 """
@@ -35,10 +36,13 @@ def rotation_between(from_dir: np.ndarray, to_dir: np.ndarray) -> np.ndarray:
     return np.eye(3) + sin * skew + (1.0 - cos) * (skew @ skew)
 
 
-def yaw_rotation(angle_rad: float) -> np.ndarray:
-    """(3, 3) rotation by `angle_rad` about the world z axis."""
-    c, s = np.cos(angle_rad), np.sin(angle_rad)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+def yaw_rotation(angle_rad: float | np.ndarray) -> np.ndarray:
+    """Rotations about the world z axis: (3, 3) for one angle, (..., 3, 3) for an array (...,) of angles."""
+    angle = np.asarray(angle_rad, dtype=np.float64)
+    c, s = np.cos(angle), np.sin(angle)
+    out = np.zeros((*angle.shape, 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 1, 0], out[..., 1, 1], out[..., 2, 2] = c, -s, s, c, 1.0
+    return out
 
 
 def support_facets(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -98,11 +102,3 @@ def _inside_any_triangle(point: np.ndarray, triangles: np.ndarray, normal: np.nd
 def facet_down_rotation(normal: np.ndarray) -> np.ndarray:
     """(3, 3) rotation that turns the outward facet normal to point straight down (-z)."""
     return rotation_between(normal, np.array([0.0, 0.0, -1.0]))
-
-
-def rigid(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    """(3, 3), (3,) -> (4, 4) float64."""
-    out = np.eye(4)
-    out[:3, :3] = rotation
-    out[:3, 3] = translation
-    return out

@@ -8,7 +8,8 @@ from _task_clouds import surface_points, transform
 from gpp.frames import TABLE_Z
 from gpp.tasks import blocks
 from gpp.tasks.base import TaskState
-from gpp.tasks.placement import rigid, rotation_between, yaw_rotation
+from gpp.tasks.placement import rotation_between, yaw_rotation
+from gpp.transforms import np_pose
 
 CONFIG = blocks.default_config()
 SIZES = [(0.03, 0.05, 0.02), (0.06, 0.03, 0.025), (0.035, 0.02, 0.04)]  # longest 0.05, 0.06, 0.04
@@ -18,7 +19,7 @@ def _clouds() -> list[np.ndarray]:
     clouds = []
     for i, size in enumerate(SIZES):
         points = surface_points(trimesh.creation.box(extents=size), 600, seed=i)
-        pose = rigid(yaw_rotation(0.5 + i), [0.32 + 0.06 * i, -0.1 + 0.1 * i, TABLE_Z + size[2] / 2])
+        pose = np_pose(yaw_rotation(0.5 + i), [0.32 + 0.06 * i, -0.1 + 0.1 * i, TABLE_Z + size[2] / 2])
         clouds.append(transform(points, pose))
     return clouds
 
@@ -66,7 +67,7 @@ def _row_pose(size: tuple[float, float, float], longest_up: bool, y: float) -> n
     up_extent = size[axis] if longest_up else size[2]
     # Model origin at the bottom centre; after the turn the model's bottom may be a side face.
     centre = np.array([CONFIG.row_start[0], y, TABLE_Z + up_extent / 2])
-    return rigid(turn, centre - turn @ np.array([0.0, 0.0, size[2] / 2]))
+    return np_pose(turn, centre - turn @ np.array([0.0, 0.0, size[2] / 2]))
 
 
 def test_judge_row_order_and_orientation() -> None:

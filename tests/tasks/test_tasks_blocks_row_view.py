@@ -11,7 +11,8 @@ from gpp.sensor.camera import camera_views, render_clouds
 from gpp.sim.scenes import Scene
 from gpp.tasks import blocks
 from gpp.tasks.base import TaskState
-from gpp.tasks.placement import rigid, rotation_between, yaw_rotation
+from gpp.tasks.placement import rotation_between, yaw_rotation
+from gpp.transforms import np_pose
 
 CONFIG = blocks.default_config()
 
@@ -23,7 +24,7 @@ def _standing_pose(mesh_vertices: np.ndarray, y_low: float) -> np.ndarray:
     turned = mesh_vertices @ turn.T
     centre_x = 0.5 * (turned[:, 0].min() + turned[:, 0].max())
     shift = [CONFIG.row_start[0] - centre_x, y_low - turned[:, 1].min(), TABLE_Z - turned[:, 2].min()]
-    return rigid(turn, shift)
+    return np_pose(turn, shift)
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +34,8 @@ def scene() -> Scene:
     poses = np.stack(
         [
             _standing_pose(np.asarray(objects[0].mesh.vertices), CONFIG.row_start[1]),
-            rigid(yaw_rotation(0.4), [0.36, -0.08, TABLE_Z]),
-            rigid(yaw_rotation(-1.1), [0.42, 0.08, TABLE_Z]),
+            np_pose(yaw_rotation(0.4), [0.36, -0.08, TABLE_Z]),
+            np_pose(yaw_rotation(-1.1), [0.42, 0.08, TABLE_Z]),
         ]
     )
     return Scene("blocks", objects, poses, seed=0)

@@ -11,7 +11,8 @@ from _task_clouds import surface_points, transform
 from gpp.frames import TABLE_Z
 from gpp.tasks import bottles
 from gpp.tasks.base import EpisodeTruth, TaskState
-from gpp.tasks.placement import rigid, rotation_between, yaw_rotation
+from gpp.tasks.placement import rotation_between, yaw_rotation
+from gpp.transforms import np_pose
 
 HEIGHT = 0.20  # body 0.15 + neck 0.05
 
@@ -36,7 +37,7 @@ def _lying(
 ) -> tuple[np.ndarray, np.ndarray]:
     """A bottle lying on its side on the table; upside=+1 or -1 picks which way its axis points."""
     tip = rotation_between([0, 0, 1], [upside, 0, 0])
-    pose = rigid(yaw_rotation(yaw) @ tip, [xy[0], xy[1], TABLE_Z + 0.035])
+    pose = np_pose(yaw_rotation(yaw) @ tip, [xy[0], xy[1], TABLE_Z + 0.035])
     return transform(model, pose), pose
 
 
@@ -51,7 +52,9 @@ def test_bottom_found_both_ways_up(upside: float) -> None:
     upright = model + np.array([0.35, 0.1, TABLE_Z])
     axis, bottom = bottles.bottle_axis(upright)
     assert axis[2] > 0.99 and np.linalg.norm(bottom - [0.35, 0.1, TABLE_Z]) < 0.005
-    flipped = transform(model, rigid(rotation_between([0, 0, 1], [0, 0, -1]), [0.35, 0.1, TABLE_Z + HEIGHT]))
+    flipped = transform(
+        model, np_pose(rotation_between([0, 0, 1], [0, 0, -1]), [0.35, 0.1, TABLE_Z + HEIGHT])
+    )
     axis, bottom = bottles.bottle_axis(flipped)
     assert axis[2] < -0.99 and np.linalg.norm(bottom - [0.35, 0.1, TABLE_Z + HEIGHT]) < 0.005
 
@@ -112,19 +115,19 @@ def test_judge_bottles() -> None:
     points = [_bottle_model()] * 2
     centres = np.array([[0.35, 0.1, TABLE_Z + 0.01], [0.42, -0.1, TABLE_Z + 0.015]])
     radii = np.array([0.045, 0.05])
-    on = [rigid(yaw_rotation(0.4), centres[0] + [0.01, 0.0, 0.0]), rigid(np.eye(3), centres[1])]
+    on = [np_pose(yaw_rotation(0.4), centres[0] + [0.01, 0.0, 0.0]), np_pose(np.eye(3), centres[1])]
     truth = EpisodeTruth(points, np.stack(on), centres, radii)
     assert bottles.judge(truth) == {
         "task_success": True,
         "n_placed_correctly": 2,
         "bottle_placed": [True, True],
     }
-    tilted = rigid(rotation_between([0, 0, 1], [np.sin(0.44), 0, np.cos(0.44)]), centres[1])  # 25 deg
+    tilted = np_pose(rotation_between([0, 0, 1], [np.sin(0.44), 0, np.cos(0.44)]), centres[1])  # 25 deg
     assert bottles.judge(dataclasses.replace(truth, world_from_model=np.stack([on[0], tilted])))[
         "bottle_placed"
     ] == [True, False]
-    high = rigid(np.eye(3), centres[1] + [0.0, 0.0, 0.03])
-    off = rigid(np.eye(3), centres[1] + [0.06, 0.0, 0.0])
+    high = np_pose(np.eye(3), centres[1] + [0.0, 0.0, 0.03])
+    off = np_pose(np.eye(3), centres[1] + [0.06, 0.0, 0.0])
     for bad in (high, off):
         verdict = bottles.judge(dataclasses.replace(truth, world_from_model=np.stack([on[0], bad])))
         assert not verdict["task_success"] and verdict["n_placed_correctly"] == 1

@@ -8,8 +8,8 @@ from _task_clouds import surface_points, transform
 from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
 from gpp.tasks import canonical
 from gpp.tasks.base import EpisodeTruth, TaskState
-from gpp.tasks.placement import rigid, yaw_rotation
-from gpp.transforms import np_random_rotation
+from gpp.tasks.placement import yaw_rotation
+from gpp.transforms import np_pose, np_random_rotation
 
 
 def _model_box(extents: tuple[float, float, float]) -> trimesh.Trimesh:
@@ -21,7 +21,7 @@ def _model_box(extents: tuple[float, float, float]) -> trimesh.Trimesh:
 def test_goal_pose_is_canonical(rng: np.random.Generator) -> None:
     meshes = [_model_box((0.04, 0.06, 0.10)), _model_box((0.08, 0.03, 0.05))]
     poses = np.stack(
-        [rigid(np_random_rotation(rng), [0.35, -0.1, 0.0]), rigid(yaw_rotation(0.7), [0.42, 0.1, -0.08])]
+        [np_pose(np_random_rotation(rng), [0.35, -0.1, 0.0]), np_pose(yaw_rotation(0.7), [0.42, 0.1, -0.08])]
     )
     model_clouds = [surface_points(m, 600, seed=i) for i, m in enumerate(meshes)]
     clouds = [transform(c, p) for c, p in zip(model_clouds, poses, strict=True)]
@@ -37,10 +37,10 @@ def test_goal_pose_is_canonical(rng: np.random.Generator) -> None:
 
 def test_goal_respects_cloud_frames(rng: np.random.Generator) -> None:
     mesh = _model_box((0.05, 0.05, 0.08))
-    world_from_model = rigid(np_random_rotation(rng), [0.4, 0.0, 0.0])
+    world_from_model = np_pose(np_random_rotation(rng), [0.4, 0.0, 0.0])
     model_cloud = surface_points(mesh, 300)
     world_cloud = transform(model_cloud, world_from_model)
-    frame = rigid(np_random_rotation(rng), [0.3, 0.1, 0.2])  # the frame the perceived cloud is expressed in
+    frame = np_pose(np_random_rotation(rng), [0.3, 0.1, 0.2])  # the frame the perceived cloud is expressed in
     state = TaskState(
         world_from_obj=frame[None],
         gt_world_from_model=world_from_model[None],
@@ -58,12 +58,12 @@ def test_oracle_needs_ground_truth(rng: np.random.Generator) -> None:
 
 def test_judge_canonical() -> None:
     points = [surface_points(_model_box((0.04, 0.04, 0.04)), 100)]
-    at_goal = rigid(
+    at_goal = np_pose(
         yaw_rotation(np.deg2rad(5.0)), [CANONICAL_GOAL_XY[0] + 0.005, CANONICAL_GOAL_XY[1], TABLE_Z]
     )
     verdict = canonical.judge(EpisodeTruth(points, at_goal[None]))
     assert verdict["task_success"] and verdict["angle_error_deg"] == pytest.approx(5.0)
-    turned = at_goal @ rigid(yaw_rotation(np.deg2rad(30.0)), [0.0, 0.0, 0.0])
+    turned = at_goal @ np_pose(yaw_rotation(np.deg2rad(30.0)), [0.0, 0.0, 0.0])
     assert not canonical.judge(EpisodeTruth(points, turned[None]))["task_success"]
     far = at_goal.copy()
     far[0, 3] += 0.05

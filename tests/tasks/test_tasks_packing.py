@@ -9,8 +9,8 @@ from _task_clouds import surface_points, transform
 
 from gpp.tasks import packing
 from gpp.tasks.base import EpisodeTruth, TaskState
-from gpp.tasks.placement import rigid, yaw_rotation
-from gpp.transforms import np_random_rotation
+from gpp.tasks.placement import yaw_rotation
+from gpp.transforms import np_pose, np_random_rotation
 
 CONFIG = dataclasses.replace(packing.default_config(), candidates_per_object=24, lookahead=False)
 
@@ -116,9 +116,9 @@ def test_judge_packing_height_and_membership() -> None:
     floor = CONFIG.box_floor_z
     poses = np.stack(
         [
-            rigid(np.eye(3), [CONFIG.box_xy[0] - 0.05, 0.0, floor]),  # on the floor
-            rigid(np.eye(3), [CONFIG.box_xy[0] - 0.05, 0.0, floor + 0.05]),  # stacked on the first
-            rigid(yaw_rotation(0.3), [0.40, 0.0, -0.08]),  # still on the table outside the box
+            np_pose(np.eye(3), [CONFIG.box_xy[0] - 0.05, 0.0, floor]),  # on the floor
+            np_pose(np.eye(3), [CONFIG.box_xy[0] - 0.05, 0.0, floor + 0.05]),  # stacked on the first
+            np_pose(yaw_rotation(0.3), [0.40, 0.0, -0.08]),  # still on the table outside the box
         ]
     )
     truth = EpisodeTruth(points, poses)

@@ -27,13 +27,14 @@ def test_robot_feasibility_matches_the_matrix() -> None:
     import jax.numpy as jnp
 
     from gpp.robot import HOME_Q, feasibility_matrix, make_obstacles
-    from gpp.tasks.placement import rigid, yaw_rotation
+    from gpp.tasks.placement import yaw_rotation
     from gpp.tasks.reachability import robot_feasibility
+    from gpp.transforms import np_pose
 
     # Top-down grasps (hand z up = palm above) 4 cm above the object origin, three yaws.
-    hands = np.stack([rigid(yaw_rotation(a), [0.0, 0.0, 0.04]) for a in (0.0, 0.8, 1.6)])
+    hands = np.stack([np_pose(yaw_rotation(a), [0.0, 0.0, 0.04]) for a in (0.0, 0.8, 1.6)])
     xy = [(0.40, 0.0), (0.35, 0.12), (1.50, 0.0), (0.42, -0.1)]  # reachable, reachable, too far, blocked
-    poses = np.stack([rigid(np.eye(3), [x, y, -0.08]) for x, y in xy])
+    poses = np.stack([np_pose(np.eye(3), [x, y, -0.08]) for x, y in xy])
     post = np.array([[0.42, -0.1, z] for z in np.linspace(-0.07, 0.1, 20)])  # through the last placement
     got = robot_feasibility(post)(hands, poses)
     expected, _ = feasibility_matrix(
