@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import functools
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import trimesh
@@ -59,43 +59,24 @@ def _rng(category: str, index: int, seed: int) -> np.random.Generator:
 # ------------------------------------------------------------------------------------------ revolved shapes
 
 
+# Bottle styles: ranges of the body height, shoulder height, neck radius and neck height (body radius 1).
+_BOTTLE_STYLES: dict[str, tuple[tuple[float, float], ...]] = {
+    "wine": ((2.2, 3.0), (0.6, 1.0), (0.28, 0.38), (1.0, 1.6)),
+    "water": ((1.8, 2.8), (0.5, 0.9), (0.35, 0.5), (0.2, 0.4)),
+    "jug": ((1.0, 1.6), (0.7, 1.1), (0.3, 0.45), (0.3, 0.6)),
+    "flask": ((1.5, 2.2), (0.4, 0.7), (0.25, 0.4), (0.3, 0.6)),
+    "longneck": ((1.6, 2.2), (1.0, 1.5), (0.25, 0.33), (0.7, 1.1)),
+}
+
+
 def _bottle_profile(rng: np.random.Generator) -> Profile:
     """Body, shoulder, neck and lip of a bottle (radius 1 body), one of five styles."""
-    style = rng.choice(["wine", "water", "jug", "flask", "longneck"])
-    body_h = {
-        "wine": (2.2, 3.0),
-        "water": (1.8, 2.8),
-        "jug": (1.0, 1.6),
-        "flask": (1.5, 2.2),
-        "longneck": (1.6, 2.2),
-    }[style]
-    body_height = rng.uniform(*body_h)
-    shoulder_height = {
-        "wine": (0.6, 1.0),
-        "water": (0.5, 0.9),
-        "jug": (0.7, 1.1),
-        "flask": (0.4, 0.7),
-        "longneck": (1.0, 1.5),
-    }[style]
-    shoulder_height = rng.uniform(*shoulder_height)
-    neck_radius = rng.uniform(
-        *{
-            "wine": (0.28, 0.38),
-            "water": (0.35, 0.5),
-            "jug": (0.3, 0.45),
-            "flask": (0.25, 0.4),
-            "longneck": (0.25, 0.33),
-        }[style]
-    )
-    neck_height = rng.uniform(
-        *{
-            "wine": (1.0, 1.6),
-            "water": (0.2, 0.4),
-            "jug": (0.3, 0.6),
-            "flask": (0.3, 0.6),
-            "longneck": (0.7, 1.1),
-        }[style]
-    )
+    style = rng.choice(list(_BOTTLE_STYLES))
+    body, shoulder, neck_radius_range, neck_height_range = _BOTTLE_STYLES[str(style)]
+    body_height = rng.uniform(*body)
+    shoulder_height = rng.uniform(*shoulder)
+    neck_radius = rng.uniform(*neck_radius_range)
+    neck_height = rng.uniform(*neck_height_range)
     bulge = rng.uniform(-0.06, 0.08)
     round_shoulder = style in ("wine", "jug", "flask") or rng.random() < 0.3
     z = [0.0, 0.08]
@@ -126,6 +107,21 @@ def _bottle(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     builder.revolve(_bottle_profile(rng))
 
 
+def _shell(builder: ShapeBuilder, z: Sequence[float], r_out: Sequence[float], r_in: Sequence[float]) -> None:
+    """An open shell of revolution (cup, bowl, glass bowl) from its profile samples (see `Profile`), its
+    bands merged within SHELL_MERGE_TOLERANCE."""
+    builder.revolve(
+        Profile(
+            z=np.asarray(z),
+            r_out=np.asarray(r_out),
+            r_in=np.asarray(r_in),
+            segments=24,
+            sector_size=3,
+            merge_tolerance=SHELL_MERGE_TOLERANCE,
+        )
+    )
+
+
 def _mug(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     """Straight, tapered or barrel cup with a flat-bottomed cavity and a round or D-shaped handle on +x."""
     radius, height = 1.0, rng.uniform(1.4, 2.6)
@@ -140,11 +136,7 @@ def _mug(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     z = np.array([0.0, 0.06, floor, floor] + ([0.35 * height, 0.65 * height] if barrel else []) + [height])
     outer = np.array([0.93 * radius] + [r_out(v) for v in z[1:]])
     inner = np.concatenate([[0.0, 0.0, 0.0], [r_out(v) - wall for v in z[3:]]])
-    builder.revolve(
-        Profile(
-            z=z, r_out=outer, r_in=inner, segments=24, sector_size=3, merge_tolerance=SHELL_MERGE_TOLERANCE
-        )
-    )
+    _shell(builder, z, outer, inner)
 
     z_top = height * rng.uniform(0.72, 0.88)
     z_bottom = max(height * rng.uniform(0.18, 0.4), floor + 0.15)
@@ -195,16 +187,7 @@ def _bowl(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         outer.append(r_out(z))
         cavity = (r_out(height) - wall) * np.sqrt(1.0 - (1.0 - s) ** 2) ** (1.0 / roundness)
         inner.append(min(cavity, r_out(z) - wall))
-    builder.revolve(
-        Profile(
-            z=np.array(zs),
-            r_out=np.array(outer),
-            r_in=np.array(inner),
-            segments=24,
-            sector_size=3,
-            merge_tolerance=SHELL_MERGE_TOLERANCE,
-        )
-    )
+    _shell(builder, zs, outer, inner)
 
 
 def _wine_glass(rng: np.random.Generator, builder: ShapeBuilder) -> None:
@@ -233,16 +216,7 @@ def _wine_glass(rng: np.random.Generator, builder: ShapeBuilder) -> None:
         r = max(stem_radius * 1.2, bowl_radius * shape(s) / norm)
         outer.append(r)
         inner.append(0.0 if s <= cavity_start else max(0.02, r - wall))
-    builder.revolve(
-        Profile(
-            z=np.array(zs),
-            r_out=np.array(outer),
-            r_in=np.array(inner),
-            segments=24,
-            sector_size=3,
-            merge_tolerance=SHELL_MERGE_TOLERANCE,
-        )
-    )
+    _shell(builder, zs, outer, inner)
 
 
 def _coaster(rng: np.random.Generator, builder: ShapeBuilder) -> None:
@@ -254,6 +228,54 @@ def _coaster(rng: np.random.Generator, builder: ShapeBuilder) -> None:
 
 
 # ------------------------------------------------------------------------------------------ hull shapes
+
+
+def _cabin(
+    builder: ShapeBuilder,
+    x_back: float,
+    x_front: float,
+    half_width: float,
+    floor: float,
+    height: float,
+    back_slope: float,
+    front_slope: float,
+) -> None:
+    """A cabin on a deck at z = floor: hull of a 1 cm slab over [x_back, x_front] x [-half_width, half_width]
+    and a 5 mm roof `height` up, 10 % narrower and shortened by the back and front window slopes."""
+    builder.hull(
+        box_points([x_back, -half_width, floor - 0.01], [x_front, half_width, floor]),
+        box_points(
+            [x_back + back_slope, -half_width * 0.9, floor + height - 0.005],
+            [x_front - front_slope, half_width * 0.9, floor + height],
+        ),
+    )
+
+
+def _column(
+    builder: ShapeBuilder,
+    radius_x: float,
+    radius_y: float,
+    bottom: float,
+    top: float,
+    x_bottom: float,
+    x_top: float,
+    segments: int,
+) -> None:
+    """A vertical elliptic column (funnel, mast, chimney) from z = bottom at (x_bottom, 0) to z = top at
+    (x_top, 0)."""
+    builder.hull(
+        circle_points(radius_x, radius_y, bottom, segments) + [x_bottom, 0, 0],
+        circle_points(radius_x, radius_y, top, segments) + [x_top, 0, 0],
+    )
+
+
+def _mirrored_panels(builder: ShapeBuilder, root: np.ndarray, tip: np.ndarray, half_span: float) -> None:
+    """A wing-like panel to each side: the hull of the root points and the tip points shifted to +-half_span
+    in y."""
+    for side in (-1.0, 1.0):
+        moved = tip.copy()
+        moved[:, 1] += side * half_span
+        builder.hull(root, moved)
 
 
 def _box(rng: np.random.Generator, builder: ShapeBuilder) -> None:
@@ -297,13 +319,7 @@ def _car(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     cabin_back *= length
     slope_front, slope_back = rng.uniform(0.08, 0.16), rng.uniform(0.03, 0.12)
     cw = half_w * rng.uniform(0.8, 0.92)
-    builder.hull(
-        box_points([cabin_back, -cw, top - 0.01], [cabin_back + cabin_len, cw, top]),
-        box_points(
-            [cabin_back + slope_back, -cw * 0.9, top + cabin_h - 0.005],
-            [cabin_back + cabin_len - slope_front, cw * 0.9, top + cabin_h],
-        ),
-    )
+    _cabin(builder, cabin_back, cabin_back + cabin_len, cw, top, cabin_h, slope_back, slope_front)
     if style == "pickup":
         bed_wall = 0.02
         for y in (-half_w, half_w - bed_wall):
@@ -357,31 +373,24 @@ def _airplane(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     dihedral = rng.uniform(0.0, 0.08) if mount < radius else rng.uniform(-0.03, 0.02)
     thickness = radius * 0.35
     wing_x = rng.uniform(-0.05, 0.1)
-    for side in (-1.0, 1.0):
-        root = box_points(
-            [wing_x - root_chord / 2, -0.01, mount], [wing_x + root_chord / 2, 0.01, mount + thickness]
-        )
-        tip_x = wing_x - sweep * span / 2
-        tip = box_points(
-            [tip_x - tip_chord / 2, -0.005, mount + dihedral * span / 2],
-            [tip_x + tip_chord / 2, 0.005, mount + dihedral * span / 2 + thickness * 0.5],
-        )
-        tip[:, 1] += side * span / 2
-        builder.hull(root, tip)
+    root = box_points(
+        [wing_x - root_chord / 2, -0.01, mount], [wing_x + root_chord / 2, 0.01, mount + thickness]
+    )
+    tip_x = wing_x - sweep * span / 2
+    tip = box_points(
+        [tip_x - tip_chord / 2, -0.005, mount + dihedral * span / 2],
+        [tip_x + tip_chord / 2, 0.005, mount + dihedral * span / 2 + thickness * 0.5],
+    )
+    _mirrored_panels(builder, root, tip, span / 2)
     tail_span = span * rng.uniform(0.3, 0.45)
     tail_chord = root_chord * rng.uniform(0.45, 0.7)
     tail_x = -0.5 * length + tail_chord * 0.6
     tail_z = radius * 1.4
-    for side in (-1.0, 1.0):
-        root = box_points(
-            [tail_x - tail_chord / 2, -0.01, tail_z],
-            [tail_x + tail_chord / 2, 0.01, tail_z + thickness * 0.6],
-        )
-        tip = box_points(
-            [tail_x - tail_chord * 0.6, -0.005, tail_z], [tail_x, 0.005, tail_z + thickness * 0.4]
-        )
-        tip[:, 1] += side * tail_span / 2
-        builder.hull(root, tip)
+    root = box_points(
+        [tail_x - tail_chord / 2, -0.01, tail_z], [tail_x + tail_chord / 2, 0.01, tail_z + thickness * 0.6]
+    )
+    tip = box_points([tail_x - tail_chord * 0.6, -0.005, tail_z], [tail_x, 0.005, tail_z + thickness * 0.4])
+    _mirrored_panels(builder, root, tip, tail_span / 2)
     fin_h = rng.uniform(0.12, 0.2)
     fin_root = box_points(
         [tail_x - tail_chord * 0.6, -thickness * 0.3, tail_z],
@@ -484,27 +493,17 @@ def _boat(rng: np.random.Generator, builder: ShapeBuilder) -> None:
     cabin_h = rng.uniform(0.08, 0.16)
     cw = beam / 2 * rng.uniform(0.55, 0.8)
     slope = rng.uniform(0.02, 0.1)
-    builder.hull(
-        box_points([cabin_x - cabin_len / 2, -cw, depth - 0.01], [cabin_x + cabin_len / 2, cw, depth]),
-        box_points(
-            [cabin_x - cabin_len / 2, -cw * 0.9, depth + cabin_h - 0.005],
-            [cabin_x + cabin_len / 2 - slope, cw * 0.9, depth + cabin_h],
-        ),
-    )
+    _cabin(builder, cabin_x - cabin_len / 2, cabin_x + cabin_len / 2, cw, depth, cabin_h, 0.0, slope)
     top = depth + cabin_h
     if style == "tug":
         r = cw * rng.uniform(0.3, 0.45)
-        builder.hull(
-            circle_points(r, r, top - 0.01, 10) + [cabin_x - cabin_len * 0.1, 0, 0],
-            circle_points(r, r, top + rng.uniform(0.08, 0.14), 10) + [cabin_x - cabin_len * 0.2, 0, 0],
-        )
+        funnel_x = (cabin_x - cabin_len * 0.1, cabin_x - cabin_len * 0.2)
+        _column(builder, r, r, top - 0.01, top + rng.uniform(0.08, 0.14), *funnel_x, 10)
     elif style == "sailboat":
         r = 0.008
         mast_h = rng.uniform(0.35, 0.6)
-        builder.hull(
-            circle_points(r, r, depth - 0.01, 6) + [cabin_x + cabin_len * 0.3, 0, 0],
-            circle_points(r, r, depth + mast_h, 6) + [cabin_x + cabin_len * 0.3, 0, 0],
-        )
+        mast_x = cabin_x + cabin_len * 0.3
+        _column(builder, r, r, depth - 0.01, depth + mast_h, mast_x, mast_x, 6)
     elif style == "ship":
         upper_len = cabin_len * rng.uniform(0.5, 0.8)
         builder.hull(
@@ -514,10 +513,8 @@ def _boat(rng: np.random.Generator, builder: ShapeBuilder) -> None:
             )
         )
         r = cw * 0.3
-        builder.hull(
-            circle_points(r, r * 0.8, top - 0.01, 10) + [cabin_x - cabin_len * 0.6, 0, 0],
-            circle_points(r, r * 0.8, top + cabin_h * 1.2, 10) + [cabin_x - cabin_len * 0.65, 0, 0],
-        )
+        chimney_x = (cabin_x - cabin_len * 0.6, cabin_x - cabin_len * 0.65)
+        _column(builder, r, r * 0.8, top - 0.01, top + cabin_h * 1.2, *chimney_x, 10)
 
 
 def _segment(builder: ShapeBuilder, a: np.ndarray, b: np.ndarray, ra: float, rb: float) -> None:
