@@ -297,12 +297,158 @@ def astar(
     heuristic: Heuristic | HeuristicTable = "relaxed",
     max_depth: int = MAX_DEPTH,
 ) -> SearchResult:
-    """Optimal plan by A* (closed set, lazy deletion of stale heap entries).
+    """Optimal plan by A* (closed set), with sorted successor blocks instead of one heap push per successor.
 
     forbidden: motion segments (cell -> next cell) known to have no motion plan; they are excluded.
     heuristic: a name of `heuristic_table` or a precomputed table (reuse it when only `forbidden` changed).
-    Ties on f are broken toward deeper states, then insertion order, so results are deterministic.
+    Ties on f are broken toward deeper states, then generation order, so results are deterministic.
+
+    Expanding a state computes all its successors' f = g + h at once (NumPy) and sorts them (stable); the
+    heap holds one entry per expanded state, keyed by its best remaining successor, and a successor is only
+    turned into a state when it reaches the top. The heap therefore pops successors in exactly the order of
+    an A* that pushes every successor (`astar_eager`, the same keys (f, -depth, generation order)), but an
+    expansion costs one sort instead of up to G Python heap pushes (the start state has a successor per
+    grasp: 10,000 at the reference size). Successors that an eager A* would not push because their state
+    was already reached as cheaply are popped here after that earlier entry and skipped as closed, so the
+    expanded states, the plan and its cost are the same (tested on random graphs).
+    `generated` counts the successors computed.
     """
+    forbidden_from: dict[Cell, list[Cell]] = {}
+    for a, b in forbidden:
+        forbidden_from.setdefault(a, []).append(b)
+    if isinstance(heuristic, HeuristicTable):
+        table = heuristic
+    else:
+        table = heuristic_table(graph, heuristic, max_depth)
+    h0 = table(START_STATE)
+    if not np.isfinite(h0):
+        return SearchResult(False, (), float("inf"), 0, 1)
+    closed: set[State] = set()
+    parent: dict[State, State] = {}
+    # heap entries: (f, -depth, generation index, block); a block is one expanded state's sorted successors
+    heap: list[tuple[float, int, int, _Block]] = [(h0, 0, 0, _Block.start())]
+    next_index = 1
+    expanded = 0
+    generated = 1
+    while heap:
+        _f, _neg_depth, _index, block = heap[0]
+        state, g_state = block.current()
+        if block.advance():
+            heapq.heapreplace(heap, block.key())
+        else:
+            heapq.heappop(heap)
+        if state in closed:
+            continue  # reached before at no higher cost (an eager A* would not have pushed it again)
+        if block.parent is not None:
+            parent[state] = block.parent
+        if is_goal_state(graph, state):
+            return SearchResult(True, _path(parent, state), g_state, expanded, generated)
+        closed.add(state)
+        expanded += 1
+        child = _expand(
+            graph, table, state, g_state, forbidden_from.get(state.cell, ()), max_depth, next_index
+        )
+        if child is not None:
+            next_index += child.size
+            generated += child.size
+            heapq.heappush(heap, child.key())
+    return SearchResult(False, (), float("inf"), expanded, generated)
+
+
+class _Block:
+    """The successors of one expanded state, sorted by (f, generation index); `position` is the next one."""
+
+    __slots__ = ("parent", "depth", "grasps", "columns", "g", "f", "index", "position", "size")
+
+    def __init__(self, parent, depth, grasps, columns, g, f, index) -> None:
+        self.parent, self.depth = parent, depth
+        self.grasps, self.columns, self.g, self.f, self.index = grasps, columns, g, f, index
+        self.position, self.size = 0, len(f)
+
+    @classmethod
+    def start(cls) -> _Block:
+        return cls(None, 0, [NO_GRASP], [0], [0.0], [0.0], [0])
+
+    def key(self) -> tuple[float, int, int, _Block]:
+        k = self.position
+        return (self.f[k], -self.depth, self.index[k], self)
+
+    def current(self) -> tuple[State, float]:
+        k = self.position
+        return State(self.depth, self.grasps[k], self.columns[k]), self.g[k]
+
+    def advance(self) -> bool:
+        self.position += 1
+        return self.position < self.size
+
+
+def _expand(
+    graph: RegraspGraph,
+    table: HeuristicTable,
+    state: State,
+    g_state: float,
+    forbidden_next: Iterable[Cell],
+    max_depth: int,
+    first_index: int,
+) -> _Block | None:
+    """The successors of `state` (the moves of `successors`, same costs) as a sorted block, or None."""
+    depth = state.depth + 1
+    if state.depth % 2 == 0:
+        if graph.is_goal(state.column) or state.depth + 2 > max_depth:
+            return None
+        grasps = np.flatnonzero(graph.feasible[:, state.column])
+        keep = grasps != state.grasp
+        for grasp, column in forbidden_next:
+            if column == state.column:
+                keep &= grasps != grasp
+        grasps = grasps[keep]
+        cost = graph.step_cost + graph.grasp_cost[grasps] + graph.place_cost[state.column]
+        h = table.holding[depth][grasps]
+        columns = np.full(len(grasps), state.column)
+    else:
+        columns = np.flatnonzero(graph.feasible[state.grasp])
+        keep = (columns != 0) & (columns != state.column)
+        if not state.depth + 3 <= max_depth:
+            keep &= columns > graph.n_temporary
+        for grasp, column in forbidden_next:
+            if grasp == state.grasp:
+                keep &= columns != column
+        columns = columns[keep]
+        cost = graph.step_cost + graph.grasp_cost[state.grasp] + graph.place_cost[columns]
+        goal_index = columns - 1 - graph.n_temporary
+        cost = cost + np.where(goal_index >= 0, graph.goal_cost[np.maximum(goal_index, 0)], 0.0)
+        h = table.empty[depth][columns]
+        grasps = np.full(len(columns), state.grasp)
+    g = g_state + cost
+    f = g + h
+    finite = np.isfinite(h)
+    if not finite.all():
+        grasps, columns, g, f = grasps[finite], columns[finite], g[finite], f[finite]
+        index = first_index + np.flatnonzero(finite)
+    else:
+        index = first_index + np.arange(len(f))
+    if len(f) == 0:
+        return None
+    order = np.argsort(f, kind="stable")
+    return _Block(
+        state,
+        depth,
+        grasps[order].tolist(),
+        columns[order].tolist(),
+        g[order].tolist(),
+        f[order].tolist(),
+        index[order].tolist(),
+    )
+
+
+def astar_eager(
+    graph: RegraspGraph,
+    forbidden: Iterable[Segment] = (),
+    heuristic: Heuristic | HeuristicTable = "relaxed",
+    max_depth: int = MAX_DEPTH,
+) -> SearchResult:
+    """Reference A* (closed set, lazy deletion of stale heap entries) that pushes every successor; `astar`
+    pops in the same order without the per-successor pushes. Same arguments and result."""
     forbidden = frozenset(forbidden)
     if isinstance(heuristic, HeuristicTable):
         table = heuristic

@@ -11,6 +11,7 @@ from gpp.planning.astar import (
     RegraspGraph,
     State,
     astar,
+    astar_eager,
     exhaustive,
     first_plan,
     heuristic_table,
@@ -82,6 +83,43 @@ def test_astar_equals_exhaustive_on_random_graphs():
                 assert_valid_plan(graph, result.cells)
         n_found += reference.found
     assert n_found > N_GRAPHS // 3  # the generator makes enough solvable graphs to mean something
+
+
+def tied_graph(rng: np.random.Generator) -> RegraspGraph:
+    """A random graph with costs on a coarse grid, so that many plans and partial paths tie exactly."""
+    graph = random_graph(rng)
+    n_grasps, n_columns = graph.feasible.shape
+    n_grasps = int(rng.integers(1, 40))
+    feasible = rng.random((n_grasps, n_columns)) < rng.uniform(0.2, 0.8)
+    return RegraspGraph(
+        feasible=feasible,
+        grasp_cost=rng.choice([0.0, 0.25, 0.5], n_grasps),
+        place_cost=rng.choice([0.0, 0.5], n_columns),
+        goal_cost=rng.choice([0.0, 0.5], graph.n_goals),
+        step_cost=float(rng.choice([0.0, 1.0])),
+        n_temporary=graph.n_temporary,
+    )
+
+
+def test_astar_pops_like_the_eager_astar():
+    # Same plan (cells, not only cost), same expansions, also with exact ties and forbidden segments.
+    rng = np.random.default_rng(6)
+    n_found = 0
+    for trial in range(N_GRAPHS):
+        graph = random_graph(rng) if trial % 2 else tied_graph(rng)
+        forbidden: set = set()
+        for _round in range(3):
+            for heuristic in ("relaxed", "steps", "zero"):
+                fast = astar(graph, forbidden, heuristic)
+                eager = astar_eager(graph, forbidden, heuristic)
+                assert (fast.found, fast.cells, fast.expanded) == (eager.found, eager.cells, eager.expanded)
+                assert fast.cost == eager.cost
+            if not eager.found:
+                break
+            n_found += 1
+            segments = plan_segments(eager.cells)
+            forbidden.add(segments[int(rng.integers(len(segments)))])
+    assert n_found > N_GRAPHS // 2
 
 
 def test_heuristics_are_consistent_and_zero_at_goals():
