@@ -27,7 +27,6 @@ from gpp.geometry.antipodal import (
     DEFAULT_ANTIPODAL,
     AntipodalConfig,
     columns_in_region,
-    contacts_and_pairs,
     hand_columns,
 )
 from gpp.geometry.cloud import knn_indices, orient_like
@@ -193,8 +192,13 @@ def mc_grasp_counts(
     world_from_hand: jnp.ndarray,
     antipodal: AntipodalConfig = DEFAULT_ANTIPODAL,
     config: MCConfig = DEFAULT_MC,
-) -> jnp.ndarray:
-    """(G, 4, 4) grasps x M samples -> (G,) int32 number of samples on which each grasp is antipodal."""
+    return_selection: bool = False,
+) -> jnp.ndarray | tuple[jnp.ndarray, tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]]:
+    """(G, 4, 4) grasps x M samples -> (G,) int32 number of samples on which each grasp is antipodal.
+
+    return_selection: also return each grasp's nominal candidates (G, C) and finger pools (G, K), (G, K)
+    (indices into the cloud; for tests).
+    """
     n = cloud.points.shape[0]
     c = min(config.candidates, n)
     k_wide = min(config.pool_preselect, c)
@@ -216,28 +220,68 @@ def mc_grasp_counts(
         right_wide = jax.lax.top_k(-jnp.where(valid, box + to_right, _FAR), k_wide)[1]
         left_pool, right_pool = _rank_pools(pose, cloud, left_wide, right_wide, y_min, y_max, k, antipodal)
 
-        def gather(idx):
-            p = jnp.take(samples.points, idx, axis=1, mode="clip")
-            nn = jnp.take(samples.normals, idx, axis=1, mode="clip")
-            m = jnp.take(samples.mask, idx, axis=1, mode="clip")
-            return p, nn, m
+        # The samples' points of the candidates and pools as (K, M) rows (contiguous in M): every test
+        # below runs along the M samples at once (~3x faster on the CPU than vmapping over samples).
+        cand_x, cand_y, cand_z = (jnp.take(a, cand, axis=0, mode="clip") for a in points_t)
+        cand_m = jnp.take(mask_t, cand, axis=0, mode="clip")
+        ccols = hand_columns(pose, jnp.stack([cand_x, cand_y, cand_z], axis=-1))
+        inside = cand_m & columns_in_region(ccols, antipodal.half_extents)
+        y_min = jnp.min(jnp.where(inside, ccols[1], _FAR), axis=0)  # (M,)
+        y_max = jnp.max(jnp.where(inside, ccols[1], -_FAR), axis=0)
 
-        cand_p, _, cand_m = gather(cand)
-        left_g, right_g = gather(left_pool), gather(right_pool)
+        def side(idx):
+            p = jnp.stack([jnp.take(a, idx, axis=0, mode="clip") for a in points_t], axis=-1)
+            nn = jnp.stack([jnp.take(a, idx, axis=0, mode="clip") for a in normals_t], axis=-1)
+            return (
+                hand_columns(pose, p),
+                hand_columns(pose, nn, translate=False),
+                jnp.take(mask_t, idx, axis=0, mode="clip"),
+            )
 
-        def per_sample(cp, cm, lp, ln, lm, rp, rn, rm):
-            ccols = hand_columns(pose, cp)
-            inside = cm & columns_in_region(ccols, antipodal.half_extents)
-            y_min = jnp.min(jnp.where(inside, ccols[1], _FAR))
-            y_max = jnp.max(jnp.where(inside, ccols[1], -_FAR))
-            left = (hand_columns(pose, lp), hand_columns(pose, ln, translate=False), lm)
-            right = (hand_columns(pose, rp), hand_columns(pose, rn, translate=False), rm)
-            return contacts_and_pairs(left, right, y_min, y_max, antipodal)[0] & jnp.any(inside)
+        ok = _pair_test_per_sample(side(left_pool), side(right_pool), y_min, y_max, antipodal)
+        count = jnp.sum((ok & jnp.any(inside, axis=0)).astype(jnp.int32))
+        return count, (cand, left_pool, right_pool)
 
-        ok = jax.vmap(per_sample)(cand_p, cand_m, *left_g, *right_g)
-        return jnp.sum(ok.astype(jnp.int32))
+    points_t = tuple(samples.points[..., j].T for j in range(3))  # 3 x (N, M)
+    normals_t = tuple(samples.normals[..., j].T for j in range(3))
+    mask_t = samples.mask.T
+    counts, selection = jax.vmap(per_grasp)(world_from_hand)
+    return (counts, selection) if return_selection else counts
 
-    return jax.vmap(per_grasp)(world_from_hand)
+
+def _pair_test_per_sample(left, right, y_min, y_max, antipodal: AntipodalConfig) -> jnp.ndarray:
+    """`gpp.geometry.antipodal.contacts_and_pairs` (antipodal flag) for M samples at once.
+
+    left, right: ((x, y, z), (nx, ny, nz), mask) hand-frame columns, each (K, M); y_min, y_max: (M,).
+    The same expressions as the one-sample test, evaluated on (K, K, M) arrays -> (M,) bool.
+    """
+    (lx, ly, lz), (lnx, lny, lnz), lmask = left
+    (rx, ry, rz), (rnx, rny, rnz), rmask = right
+    left_ok = (
+        lmask
+        & columns_in_region((lx, ly, lz), antipodal.half_extents)
+        & (ly <= y_min + antipodal.contact_width)
+    )
+    right_ok = (
+        rmask
+        & columns_in_region((rx, ry, rz), antipodal.half_extents)
+        & (ry >= y_max - antipodal.contact_width)
+    )
+    dx, dy, dz = lx[:, None] - rx[None, :], ly[:, None] - ry[None, :], lz[:, None] - rz[None, :]
+    length2 = dx * dx + dy * dy + dz * dz
+    dot_l = dx * lnx[:, None] + dy * lny[:, None] + dz * lnz[:, None]
+    dot_r = -(dx * rnx[None, :] + dy * rny[None, :] + dz * rnz[None, :])
+    c2 = antipodal.cos_theta * antipodal.cos_theta * length2
+    ok = (
+        left_ok[:, None]
+        & right_ok[None, :]
+        & (length2 > 0.0)
+        & (dot_l >= 0.0)
+        & (dot_r >= 0.0)
+        & (dot_l * dot_l >= c2)
+        & (dot_r * dot_r >= c2)
+    )
+    return jnp.any(ok, axis=(0, 1))
 
 
 def mc_place_counts(
