@@ -130,7 +130,7 @@ class TaskConfig:
     object_set: str = "test1"  # default split or task object set
     segmentation_slots: int = 6  # BoNet instance slots K; reference code
     segmentation_threshold: float = 0.60  # points below this score are unlabeled; reference code
-    mc_segmentation_threshold: float = 0.80  # MC resampling below this max probability; packing
+    mc_segmentation_threshold: float = 0.80  # MC resampling below this probability; reference (packing)
     beta: float = 0.006  # m, completion "correct point" distance; reference code
     cone_half_angle_deg: float = 12.0  # antipodal friction cone half-angle; reference code
     planner_iterations: int = 20  # Algorithm 1 sampling iterations N; reference code
