@@ -3,8 +3,11 @@
 Pre-filter point pairs that pass the cone test and fit the gripper (distance < 0.085 m); per sample pick a
 pair, centre the hand at its midpoint with y along the pair, rotate U(0, 2 pi) about y, offset
 U(-0.0375, 0.0375) along z; keep samples that are antipodal on the cloud and whose finger/palm boxes miss
-the cloud voxelised at 5 mm. Pose maths and bookkeeping are host NumPy; the checks run as one jitted,
-vmapped batch per round.
+the cloud voxelised at 5 mm. As in the reference code (GeomPickPlace `CheckHandObjectCollision`, which adds a
+5 mm cube at every voxel as the obstacle), a voxel is a volume, not a point: the sampler's finger and palm
+boxes are grown by half a voxel (`SamplerGripper`), so a hand is rejected when it comes within 2.5 mm of a
+voxel centroid. Pose maths and bookkeeping are host NumPy; the checks run as one jitted, vmapped batch per
+round.
 """
 
 from __future__ import annotations
@@ -18,18 +21,52 @@ import numpy as np
 from gpp.geometry.antipodal import DEFAULT_ANTIPODAL, AntipodalConfig, antipodal_test
 from gpp.geometry.cloud import pad_cloud, voxel_downsample
 from gpp.geometry.collision import hand_collides
+from gpp.geometry.gripper import GripperConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class SamplerGripper(GripperConfig):
+    """The gripper as the grasp sampler's collision check sees it: finger and palm boxes grown by
+    `collision_margin` [m] on every side (closing region unchanged, so the antipodal test is unchanged).
+
+    Growing the boxes by half the collision voxel is the same test as the reference code's (a cube of the
+    voxel size around every voxel centroid against the hand), for cubes aligned with the hand frame.
+    """
+
+    collision_margin: float = 0.0
+
+    def collision_boxes(self) -> np.ndarray:
+        boxes = super().collision_boxes().copy()
+        boxes[:, 0] -= self.collision_margin
+        boxes[:, 1] += self.collision_margin
+        return boxes
 
 
 @dataclasses.dataclass(frozen=True)
 class GraspSamplerConfig:
-    """Grasp sampler parameters."""
+    """Grasp sampler parameters.
+
+    `antipodal.gripper` is replaced by a `SamplerGripper` with `collision_margin` on construction, so that
+    every user of `antipodal.gripper` for the sampler's own collision check (here and in
+    `gpp.planning.components`) sees the same voxel-cube collision model.
+    """
 
     antipodal: AntipodalConfig = DEFAULT_ANTIPODAL
     collision_voxel: float = 0.005  # m, voxel grid of the hand-collision check; reference code
+    collision_margin: float = 0.0025  # m, boxes grown by half a voxel: voxels are 5 mm cubes; reference code
     max_pair_points: int = 2048  # pair pre-filter on at most this many points (random subset), O(N^2)
     initial_acceptance: float = 0.25  # assumed fraction of candidates kept, before one round measures it
     max_batch: int = 16384  # candidate poses checked per round at most
     max_rounds: int = 8  # give up after this many rounds (returns fewer grasps)
+
+    def __post_init__(self) -> None:
+        if self.collision_margin < 0.0:
+            raise ValueError(f"collision_margin must be >= 0, got {self.collision_margin}")
+        gripper = self.antipodal.gripper
+        base = {f.name: getattr(gripper, f.name) for f in dataclasses.fields(GripperConfig)}
+        wanted = SamplerGripper(**base, collision_margin=self.collision_margin)
+        if gripper != wanted or type(gripper) is not SamplerGripper:
+            object.__setattr__(self, "antipodal", dataclasses.replace(self.antipodal, gripper=wanted))
 
 
 DEFAULT_GRASP_SAMPLER = GraspSamplerConfig()
