@@ -79,6 +79,10 @@ class EpisodeConfig:
     min_segment_points: int = 20  # objects with fewer observed points are not perceived
     reachability_grasps: int = 50  # packing: grasps per object for the goal filter (0: no filter)
     task_weight: float | None = None  # w4 of Eq. 6; None: 1 for packing and blocks (paper Sec. VI-B), else 0
+    # gt-seg / full: plan on the completion fused with the observation (gpp.perception.pipeline.
+    # fuse_observation: sensed points where the sensor saw the surface, completed points where it saw
+    # nothing, none where it saw empty space); False: the raw completion (measured worse, docs/episodes.md)
+    fuse_observation: bool = True
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -447,6 +451,9 @@ class _Runner:
         self.sp = load_sp(config)
         self.completer, self.segmenter = load_perception(config)
         self.camera = CameraConfig(backend=options.sensor_backend)
+        from gpp.sensor.camera import camera_views
+
+        self.world_from_camera = camera_views(config.task, self.camera)[0].world_from_camera  # view 0
         self.physics = PhysicsConfig(backend=options.physics_backend)
         self.scene_config = SceneConfig(physics=self.physics)
         self.world_config = WorldConfig()
@@ -560,20 +567,40 @@ class _Runner:
                 self.config.min_segment_points,
                 seed=int(rng.integers(2**31)),
             )
+            depth = None
+            if self.config.fuse_observation and perceived:
+                from gpp.perception.pipeline import depth_image
+
+                depth = depth_image(cloud.points[first], self.world_from_camera, self.camera)
             for obj in perceived:
-                pick = self._resample(rng, len(obj.completion_points))
-                points = np.asarray(obj.completion_points, np.float64)[pick]
-                normals = _completion_normals(points)
-                objects.append(
-                    ObjectToPlan(
-                        points,
-                        normals,
-                        np.asarray(obj.completion_certainty)[pick],
-                        np.asarray(obj.completion_segmentation_certainty)[pick],
-                    )
-                )
+                objects.append(self._planning_object(obj, depth, rng))
                 gt_ids.append(int(obj.gt_id))
         return _Cycle(objects, gt_ids, np.concatenate(obstacles).reshape(-1, 3), fixture_points)
+
+    def _planning_object(self, obj: Any, depth: np.ndarray | None, rng: np.random.Generator) -> ObjectToPlan:
+        """The planner's cloud of one perceived object: fused with the observation (depth given) or the raw
+        completion resampled to cloud_points; completion normals the reference code's way
+        (`gpp.geometry.normals.visibility_normals`)."""
+        from gpp.geometry.normals import visibility_normals
+
+        completed = np.asarray(obj.completion_points, np.float64)
+        normals = visibility_normals(completed)
+        if depth is not None:
+            from gpp.perception.pipeline import fuse_observation
+
+            fused = fuse_observation(
+                obj, normals, depth, self.world_from_camera, self.camera, self.config.cloud_points, rng
+            )
+            return ObjectToPlan(
+                fused.points, fused.normals, fused.completion_certainty, fused.segmentation_certainty
+            )
+        pick = self._resample(rng, len(completed))
+        return ObjectToPlan(
+            completed[pick],
+            normals[pick],
+            np.asarray(obj.completion_certainty)[pick],
+            np.asarray(obj.completion_segmentation_certainty)[pick],
+        )
 
     # -------------------------------------------------------------------------------------------- arrange
 
