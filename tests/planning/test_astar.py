@@ -122,6 +122,41 @@ def test_astar_pops_like_the_eager_astar():
     assert n_found > N_GRAPHS // 2
 
 
+def dense_relaxed_table(graph: RegraspGraph, max_depth: int = 6):
+    """The relaxed heuristic by dense (G, C) move-cost matrices, the direct form of its recursion."""
+    n_grasps, n_columns = graph.feasible.shape
+    goals = np.arange(1 + graph.n_temporary, n_columns)
+    move = graph.step_cost + graph.grasp_cost[:, None] + graph.place_cost[None, :]
+    move = np.where(graph.feasible, move, np.inf)
+    holding, empty = {}, {}
+    for depth in range(max_depth, -1, -1):
+        if depth % 2 == 0:
+            arrive = np.full(n_columns, np.inf)
+            if depth + 2 <= max_depth:
+                arrive = (move + holding[depth + 1][:, None]).min(axis=0, initial=np.inf)
+            arrive[goals] = 0.0
+            empty[depth] = arrive
+        else:
+            target = np.full(n_columns, np.inf)
+            target[goals] = graph.goal_cost
+            if depth + 3 <= max_depth:
+                target[1 : 1 + graph.n_temporary] = empty[depth + 1][1 : 1 + graph.n_temporary]
+            holding[depth] = (move + target[None, :]).min(axis=1, initial=np.inf)
+    return holding, empty
+
+
+def test_relaxed_heuristic_equals_its_dense_recursion():
+    rng = np.random.default_rng(7)
+    for trial in range(N_GRAPHS):
+        graph = random_graph(rng) if trial % 2 else tied_graph(rng)
+        table = heuristic_table(graph, "relaxed")
+        holding, empty = dense_relaxed_table(graph)
+        for depth, values in table.holding.items():
+            np.testing.assert_allclose(values, holding[depth], rtol=0, atol=COST_TOLERANCE)
+        for depth, values in table.empty.items():
+            np.testing.assert_allclose(values, empty[depth], rtol=0, atol=COST_TOLERANCE)
+
+
 def test_heuristics_are_consistent_and_zero_at_goals():
     rng = np.random.default_rng(1)
     for _ in range(N_GRAPHS):
