@@ -48,10 +48,10 @@ if [[ $stages == *" sp "* ]]; then
   flatten /tmp/sp/weights/sp_place/default "$OUT/spp"
   cp /tmp/sp/eval/*.json "$OUT/spg/" 2>/dev/null
 fi
-bench() {  # bench <name> <share of the time left, percent> <output suffix> <args...>
-  local name=$1 share=$2 suffix=$3 budget
+bench() {  # bench <name> <seconds, at most the time left> <output suffix> <args...>
+  local name=$1 budget=$2 suffix=$3
   shift 3
-  budget=$(( $(left) * share / 100 ))
+  [ "$budget" -gt "$(left)" ] && budget=$(left)
   if [[ $stages == *" $name "* ]] && [ "$budget" -gt 20 ]; then
     echo "== bench_$name $suffix (${budget}s)"
     timeout "$budget" python3 "eval/bench_$name.py" "$@" --out "$OUT/bench_${name}${suffix}_gpu.json" 2>&1 | quiet
@@ -59,12 +59,12 @@ bench() {  # bench <name> <share of the time left, percent> <output suffix> <arg
 }
 sp_cost=""
 [ -f assets/weights/sp_grasp/default/config.json ] && sp_cost=sp
-bench sim 45 "" --batches 1 16 256 4096 --max-hull-vertices 16 --iterations 4
-bench robot 40 "" --motion-queries 20 --reference-pairs 24
+bench sim 100 "" --batches 1 16 256 4096 --max-hull-vertices 16 --iterations 4
+bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # all costs jitted, then the NumPy-reference planner on the cheap-to-reference costs (mc's loop: ~7 s/iteration)
-bench planner 35 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
-bench planner 40 _ref --objects 1 --costs step gq cu
-bench episodes 100 "" --episodes 32 --batch 16 --iterations 20 --grasps 500 --places 3
-bench costs 100 "" --throughput-grasps 10000 --throughput-samples 256 --reference-fraction 0.1 --no-normals \
+bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
+bench planner 45 _ref --objects 1 --costs step gq cu
+bench episodes 150 "" --episodes 32 --batch 16 --iterations 20 --grasps 500 --places 3
+bench costs 60 "" --throughput-grasps 10000 --throughput-samples 256 --reference-fraction 0.1 --no-normals \
   --repeats 3
 ls -la "$OUT" "$OUT"/*
