@@ -8,6 +8,7 @@ Motion planning: median over random pairs of feasible configurations of that sce
 
     python eval/bench_robot.py --out bench_robot.json            # reference sizes (G 500, P 24, 50 queries)
     python eval/bench_robot.py --quick --out /tmp/bench.json     # smoke run
+    nice -n 10 python eval/bench_robot.py --motion-only --out bench_motion.json   # the 50 motion queries only
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ class Args:
     """Random motion-planning queries (the median time is reported)."""
     repeats: int = 3
     """Timed repeats of each jitted call (median)."""
+    repeat_queries: int = 5
+    """Motion queries planned a second time (same seed) to check that they give the same waypoints."""
+    motion_only: bool = False
+    """Skip the IK and feasibility measurements (and their NumPy references): motion planning only."""
     quick: bool = False
     """Small sizes for a smoke run."""
     seed: int = 0
@@ -190,6 +195,22 @@ def bench_feasibility(
     )
 
 
+def motion_inputs(scene: dict) -> tuple[None, np.ndarray, np.ndarray]:
+    """The feasibility matrix of the scene (batched kernel only), for `--motion-only`."""
+    import jax.numpy as jnp
+
+    from gpp.robot import HOME_Q, feasibility_matrix, make_obstacles
+
+    obstacles = make_obstacles(scene["clouds"], voxel_size=0.01)
+    feasible, q = feasibility_matrix(
+        jnp.asarray(scene["grasps"], jnp.float32),
+        jnp.asarray(scene["places"], jnp.float32),
+        jnp.asarray(obstacles),
+        jnp.asarray(HOME_Q, jnp.float32),
+    )
+    return None, np.asarray(feasible), np.asarray(q)
+
+
 def bench_motion(
     args: Args, scene: dict, feasible: np.ndarray, q: np.ndarray, rng: np.random.Generator
 ) -> dict:
@@ -205,7 +226,7 @@ def bench_motion(
     checker.warm_up()
     warm = time.perf_counter() - start
     candidates = np.concatenate([q[feasible], np.asarray(HOME_Q)[None]])
-    times, methods, found = [], [], []
+    times, methods, found, iterations, capped, queries, plans = [], [], [], [], [], [], []
     with Progress() as progress:
         task = progress.add_task("motion queries", total=args.motion_queries)
         for _ in range(args.motion_queries):
@@ -214,17 +235,41 @@ def bench_motion(
             times.append(plan.planning_time)
             methods.append(plan.method or "none")
             found.append(plan.found)
+            iterations.append(plan.iterations)
+            capped.append(plan.hit_time_cap)
+            queries.append((i, j))
+            plans.append(plan)
             progress.advance(task)
+    # Determinism: the first queries again (after all the others), same seed -> same waypoints.
+    repeated = [
+        np.array_equal(
+            plan_motion(candidates[i], candidates[j], None, config, checker=checker).waypoints, p.waypoints
+        )
+        for (i, j), p in list(zip(queries, plans, strict=True))[: args.repeat_queries]
+    ]
+    rrt = [it["rrt_connect"] for it, m in zip(iterations, methods, strict=True) if m == "rrt_connect"]
     return {
         "queries": args.motion_queries,
         "median_s": float(np.median(times)),
         "mean_s": float(np.mean(times)),
         "max_s": float(np.max(times)),
+        "times_s": [float(t) for t in times],
         "found_rate": float(np.mean(found)),
         "methods": {m: methods.count(m) for m in sorted(set(methods))},
+        "iterations": iterations,
+        "rrt_connect_iterations_of_solved": {
+            "median": float(np.median(rrt)) if rrt else None,
+            "max": int(np.max(rrt)) if rrt else None,
+        },
+        "hit_time_cap": int(np.sum(capped)),
+        "repeated_queries": len(repeated),
+        "repeated_identical": int(np.sum(repeated)),
         "compile_s": warm,
-        "rrt_connect_time_limit_s": config.rrt_connect_time,
-        "rrt_star_time_limit_s": config.rrt_star_time,
+        "rrt_connect_iterations_budget": config.rrt_connect_iterations,
+        "rrt_star_iterations_budget": config.rrt_star_iterations,
+        "shortcut_checks_budget": config.shortcut_checks,
+        "time_cap_s": config.time_cap,
+        "seed": config.seed,
     }
 
 
@@ -249,10 +294,13 @@ def main(args: Args) -> int:
     rng = np.random.default_rng(args.seed)
     scene = make_scene(rng, args.grasps, args.places)
     console = Console()
-    console.print("IK ...")
-    ik_result = bench_ik(args, rng)
-    console.print("feasibility matrix ...")
-    feasibility_result, feasible, q = bench_feasibility(args, scene, rng)
+    if args.motion_only:
+        ik_result, (feasibility_result, feasible, q) = None, motion_inputs(scene)
+    else:
+        console.print("IK ...")
+        ik_result = bench_ik(args, rng)
+        console.print("feasibility matrix ...")
+        feasibility_result, feasible, q = bench_feasibility(args, scene, rng)
     console.print("motion planning ...")
     motion_result = bench_motion(args, scene, feasible, q, rng)
 
@@ -262,19 +310,21 @@ def main(args: Args) -> int:
     )
     for name in ("measurement", "batched JAX", "NumPy reference", "ratio"):
         table.add_column(name, justify="right")
-    table.add_row(
-        f"IK solves/s ({ik_result['poses']} poses)",
-        f"{ik_result['batched_solves_per_s']:,.0f}",
-        f"{ik_result['reference_solves_per_s']:,.0f}",
-        f"{ik_result['speedup']:,.0f}x",
-    )
+    if ik_result is not None:
+        table.add_row(
+            f"IK solves/s ({ik_result['poses']} poses)",
+            f"{ik_result['batched_solves_per_s']:,.0f}",
+            f"{ik_result['reference_solves_per_s']:,.0f}",
+            f"{ik_result['speedup']:,.0f}x",
+        )
     f = feasibility_result
-    table.add_row(
-        f"feasibility {f['grasps']}x{f['places']}, {f['obstacle_points']} pts [s]",
-        f"{f['batched_s']:.3f}",
-        f"{f['reference_s_extrapolated']:.1f} (from {f['reference_pairs']} pairs)",
-        f"{f['speedup']:,.0f}x",
-    )
+    if f is not None:
+        table.add_row(
+            f"feasibility {f['grasps']}x{f['places']}, {f['obstacle_points']} pts [s]",
+            f"{f['batched_s']:.3f}",
+            f"{f['reference_s_extrapolated']:.1f} (from {f['reference_pairs']} pairs)",
+            f"{f['speedup']:,.0f}x",
+        )
     m = motion_result
     table.add_row(
         f"motion plan median of {m['queries']} [s]",
@@ -283,10 +333,17 @@ def main(args: Args) -> int:
         "-",
     )
     console.print(table)
+    if f is not None:
+        console.print(
+            f"feasible fraction {f['feasible_fraction']:.3f}; reference agreement "
+            f"{f['reference_agreement']:.3f}; first feasibility call (compile) {f['first_call_s']:.1f} s"
+        )
     console.print(
-        f"feasible fraction {f['feasible_fraction']:.3f}; reference agreement "
-        f"{f['reference_agreement']:.3f}; first feasibility call (compile) {f['first_call_s']:.1f} s; "
-        f"motion found rate {m['found_rate']:.2f}, methods {m['methods']}"
+        f"motion found rate {m['found_rate']:.2f}, methods {m['methods']}, budgets RRTConnect "
+        f"{m['rrt_connect_iterations_budget']} / RRT* {m['rrt_star_iterations_budget']} iterations, "
+        f"RRTConnect iterations of solved queries {m['rrt_connect_iterations_of_solved']}, "
+        f"time cap hit {m['hit_time_cap']}x; same seed -> same waypoints in "
+        f"{m['repeated_identical']}/{m['repeated_queries']} repeated queries"
     )
     result = {
         "device": {

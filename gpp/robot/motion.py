@@ -1,10 +1,16 @@
 """Joint-space motion planning for the UR5 between two configurations (the paper's 3-level planner).
 
-First the straight joint-space line (checked densely), then OMPL RRTConnect, then RRT* with a time limit
-(the paper uses linear, Trajopt, RRT*). Every state and motion check goes through the batched JAX
-collision kernel: a motion is interpolated on the host and checked in chunks of `segment_batch` states per
-call, so OMPL pays one dispatch per chunk, not per state. No path within the limits is a normal result,
+First the straight joint-space line (checked densely), then OMPL RRTConnect, then RRT* (the paper uses
+linear, Trajopt, RRT*). Every state and motion check goes through the batched JAX collision kernel: a
+motion is interpolated on the host and checked in chunks of `segment_batch` states per call, so OMPL pays
+one dispatch per chunk, not per state. No path within the budget is a normal result,
 `MotionPlan(found=False, reason="no motion plan")`.
+
+The budget is deterministic: each planner stops after a number of planner iterations (evaluations of
+OMPL's termination condition, which the planners test once per iteration), not after a number of seconds,
+the found path is shortcut greedily within a number of motion checks, and OMPL's seed generator is reset
+from `MotionConfig.seed` at every query, so the same query with the same seed gives the same path on an
+idle or a loaded machine. A wall-clock cap (`time_cap`) remains only as a safety net.
 """
 
 from __future__ import annotations
@@ -35,13 +41,25 @@ class MotionConfig:
     resolution: float = 0.05  # rad, largest joint step between two checked states of a motion
     sweep_step: float = 0.006  # m, largest displacement of any arm/gripper/held point between checked states
     swept_clearance: bool = False  # grow point clearances to cover motions between states (StateChecker)
-    rrt_connect_time: float = 2.0  # s, time limit of RRTConnect
-    rrt_star_time: float = 2.0  # s, time limit of RRT* (runs only if RRTConnect found nothing)
-    simplify_time: float = 0.5  # s, OMPL path shortcutting after RRTConnect / RRT* (0: off)
+    # Budgets in planner iterations (evaluations of OMPL's termination condition), deterministic. In the
+    # benchmark scene solved RRTConnect queries needed a median of 25 iterations, 42 of 43 at most 163.
+    rrt_connect_iterations: int = 400  # RRTConnect
+    rrt_star_iterations: int = 100  # RRT* (runs only if RRTConnect found nothing; it rarely helps)
+    shortcut_checks: int = 30  # motion checks of the greedy shortcutting of a found path (0: off)
+    time_cap: float = 30.0  # s, safety net per planner call; the iteration budgets normally end it first
     segment_batch: int = 32  # states per collision-kernel call when checking a motion
     planner_range: float = 1.0  # rad, longest tree edge of RRTConnect / RRT* (OMPL's default is ~6 here)
     joint_velocity: tuple[float, ...] = (math.pi,) * 6  # rad/s, UR5 datasheet (180 deg/s every joint)
-    seed: int = 0  # OMPL's global seed; OMPL honours it only before its first sampler exists
+    seed: int = 0  # OMPL's seed, set again at every query (same query + same seed -> same path)
+
+    def __post_init__(self) -> None:
+        for name in ("rrt_connect_iterations", "rrt_star_iterations", "shortcut_checks"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"MotionConfig.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.time_cap > 0:
+            raise ValueError(f"MotionConfig.time_cap must be > 0 s, got {self.time_cap}")
+        if self.seed < 0:
+            raise ValueError(f"MotionConfig.seed must be >= 0, got {self.seed}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +69,9 @@ class MotionPlan:
     waypoints: (K, 6) [rad], start first, goal last (K = 0 when not found); times: (K,) [s] at which the
     trajectory passes each waypoint (linear joint interpolation, every segment as fast as the slowest joint
     allows under the velocity limits). method: "straight", "rrt_connect" or "rrt_star" ("" when not found).
+    iterations: budget spent per stage ({"rrt_connect": n, "rrt_star": n} planner iterations,
+    "shortcut": motion checks).
+    hit_time_cap: a stage was stopped by the wall-clock safety net (the result then depends on the load).
     """
 
     found: bool
@@ -59,6 +80,8 @@ class MotionPlan:
     waypoints: np.ndarray
     times: np.ndarray
     planning_time: float
+    iterations: dict[str, int] = dataclasses.field(default_factory=dict)
+    hit_time_cap: bool = False
 
     @property
     def duration(self) -> float:
@@ -287,14 +310,68 @@ class StateChecker:
         return bool(np.all(self._run(states[order], inflation[order], self.batch, True)))
 
 
-def _ompl_setup(checker: StateChecker, seed: int):
-    from ompl import base as ob
+class IterationBudget:
+    """OMPL termination condition (a callable for `ob.PlannerTerminationCondition`): True after
+    `iterations` evaluations (the planners evaluate it once per iteration), or, as a safety net only, once
+    `time_cap` seconds have passed (`hit_time_cap` then records it)."""
+
+    def __init__(self, iterations: int, time_cap: float) -> None:
+        self.iterations = int(iterations)
+        self.deadline = time.perf_counter() + float(time_cap)
+        self.used = 0
+        self.hit_time_cap = False
+
+    def __call__(self) -> bool:
+        if self.used >= self.iterations:
+            return True
+        self.used += 1
+        if time.perf_counter() > self.deadline:
+            self.hit_time_cap = True
+            return True
+        return False
+
+
+def shortcut_path(waypoints: np.ndarray, motion_valid, max_checks: int) -> tuple[np.ndarray, int]:
+    """Greedy shortcutting: from each kept waypoint jump to the farthest later one that a straight motion
+    reaches (`motion_valid(q_a, q_b)`), trying the farthest first, within `max_checks` motion checks.
+
+    (K, 6) -> ((K', 6) a subsequence with the same ends, checks used). Deterministic (no random choices),
+    and the cost is bounded by the budget: OMPL's own simplifier spends ~200 motion checks (2-4 s on this
+    CPU) even when told to stop after its first steps. The first waypoint's jump to the last is not tried
+    (the straight start-goal motion was checked before the planners ran).
+    """
+    waypoints = np.asarray(waypoints, np.float64)
+    kept, i, checks, last = [0], 0, 0, len(waypoints) - 1
+    while i < last:
+        jump = i + 1
+        for j in range(last - 1 if i == 0 else last, i + 1, -1):
+            if checks >= max_checks:
+                break
+            checks += 1
+            if motion_valid(waypoints[i], waypoints[j]):
+                jump = j
+                break
+        kept.append(jump)
+        i = jump
+    return waypoints[kept], checks
+
+
+def seed_ompl(seed: int) -> None:
+    """Reset OMPL's seed generator: every RNG OMPL creates afterwards (the planners' samplers, RRT*'s goal
+    bias) is seeded from `seed` in creation order. OMPL logs an error when seeds were already
+    handed out ("will not lead to deterministic sampling", true only for RNGs that already exist); the
+    planners of a query are created after this call, so it is silenced."""
     from ompl import util as ou
 
+    ou.setLogLevel(ou.LOG_NONE)
+    ou.RNG.setSeed(int(seed) + 1)  # OMPL rejects 0
     ou.setLogLevel(ou.LOG_ERROR)
-    if not _SEEDED:
-        ou.RNG.setSeed(seed)
-        _SEEDED.append(seed)
+
+
+def _ompl_setup(checker: StateChecker, seed: int):
+    from ompl import base as ob
+
+    seed_ompl(seed)
     space = ob.RealVectorStateSpace(6)
     bounds = ob.RealVectorBounds(6)
     for j in range(6):
@@ -321,9 +398,6 @@ def _ompl_setup(checker: StateChecker, seed: int):
     return space, si, to_array, (validity, motion)
 
 
-_SEEDED: list[int] = []
-
-
 def plan_motion(
     q_start: np.ndarray,
     q_goal: np.ndarray,
@@ -338,7 +412,8 @@ def plan_motion(
     obstacles: (N,3) world [m] (`make_obstacles`); attached_hand: optional (M,3) points of a held object in
     the hand frame (carried along and checked against the obstacles, table and box). Pass a `checker` to
     reuse its compiled kernels across queries in the same scene. Start or goal in collision give
-    found=False with a reason naming which; no path within the time limits gives "no motion plan".
+    found=False with a reason naming which; no path within the iteration budgets gives "no motion plan".
+    Deterministic: the same query, checker settings and `config.seed` give the same waypoints.
     """
     began = time.perf_counter()
     q_start = np.asarray(q_start, np.float64).reshape(6)
@@ -355,10 +430,24 @@ def plan_motion(
         )
     empty = np.zeros((0, 6))
 
-    def result(found: bool, reason: str, method: str, waypoints: np.ndarray) -> MotionPlan:
+    def result(
+        found: bool,
+        reason: str,
+        method: str,
+        waypoints: np.ndarray,
+        iterations: dict[str, int] | None = None,
+        capped: bool = False,
+    ) -> MotionPlan:
         times = time_parametrise(waypoints, config.joint_velocity) if found else np.zeros(0)
         return MotionPlan(
-            found, reason, method, waypoints if found else empty, times, time.perf_counter() - began
+            found,
+            reason,
+            method,
+            waypoints if found else empty,
+            times,
+            time.perf_counter() - began,
+            dict(iterations or {}),
+            capped,
         )
 
     if not checker.state_valid(q_start):
@@ -372,11 +461,13 @@ def plan_motion(
     from ompl import geometric as og
 
     space, si, to_array, _keep = _ompl_setup(checker, config.seed)
-    for method, planner_cls, limit in (
-        ("rrt_connect", og.RRTConnect, config.rrt_connect_time),
-        ("rrt_star", og.RRTstar, config.rrt_star_time),
+    iterations: dict[str, int] = {}
+    capped = False
+    for method, planner_cls, budget in (
+        ("rrt_connect", og.RRTConnect, config.rrt_connect_iterations),
+        ("rrt_star", og.RRTstar, config.rrt_star_iterations),
     ):
-        if limit <= 0:
+        if budget <= 0:
             continue
         setup = og.SimpleSetup(si)
         start, goal = space.allocState(), space.allocState()
@@ -386,13 +477,18 @@ def plan_motion(
         planner = planner_cls(si)
         planner.setRange(float(config.planner_range))
         setup.setPlanner(planner)
-        setup.solve(float(limit))
+        stop = IterationBudget(budget, config.time_cap)
+        setup.solve(ob.PlannerTerminationCondition(stop))
+        iterations[method] = stop.used
+        capped |= stop.hit_time_cap
         if setup.haveExactSolutionPath():
-            if config.simplify_time > 0:
-                setup.simplifySolution(float(config.simplify_time))
             path = setup.getSolutionPath()
             waypoints = np.stack([to_array(s) for s in path.getStates()])
             waypoints[0], waypoints[-1] = q_start, q_goal
-            return result(True, "", method, waypoints)
-    del _keep, ob
-    return result(False, NO_MOTION_PLAN, "", empty)
+            if config.shortcut_checks > 0:
+                waypoints, iterations["shortcut"] = shortcut_path(
+                    waypoints, checker.motion_valid, config.shortcut_checks
+                )
+            return result(True, "", method, waypoints, iterations, capped)
+    del _keep
+    return result(False, NO_MOTION_PLAN, "", empty, iterations, capped)

@@ -1,9 +1,11 @@
-"""Motion planning: around a wall the straight line hits, 'no motion plan' for an impossible query."""
+"""Motion planning: around a wall the straight line hits, 'no motion plan' for an impossible query within
+its iteration budget, and the same seed giving the same path."""
 
-import time
+import dataclasses
 
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from gpp.robot import HOME_Q, ik_hand, make_obstacles
 from gpp.robot.collision import CollisionConfig
@@ -14,6 +16,7 @@ from gpp.robot.motion import (
     StateChecker,
     interpolate,
     plan_motion,
+    shortcut_path,
     time_parametrise,
 )
 
@@ -43,7 +46,7 @@ def test_plan_around_a_wall_is_collision_free_at_fine_resolution():
     checker = StateChecker(_wall())
     assert checker.state_valid(q_start) and checker.state_valid(q_goal)
     assert not checker.check(interpolate(q_start, q_goal, 0.01), stop_at_first_invalid=False).all()
-    plan = plan_motion(q_start, q_goal, None, MotionConfig(rrt_connect_time=20.0), checker=checker)
+    plan = plan_motion(q_start, q_goal, None, MotionConfig(rrt_connect_iterations=20_000), checker=checker)
     assert plan.found and plan.reason == "" and plan.method in ("rrt_connect", "rrt_star")
     np.testing.assert_allclose(plan.waypoints[0], q_start)
     np.testing.assert_allclose(plan.waypoints[-1], q_goal)
@@ -86,15 +89,52 @@ def test_straight_line_when_free_and_impossible_query_times_out():
     elbow_down = solutions[same_shoulder & (np.sign(solutions[:, 2]) != np.sign(elbow_up[2]))]
     elbow_down = [q for q in elbow_down if checker.state_valid(q)][0]
     assert checker.state_valid(elbow_up)
-    config = MotionConfig(rrt_connect_time=1.0, rrt_star_time=1.0, simplify_time=0.1)
-    began = time.perf_counter()
+    config = MotionConfig(rrt_connect_iterations=300, rrt_star_iterations=200)
     plan = plan_motion(elbow_up, elbow_down, None, config, checker=checker)
-    elapsed = time.perf_counter() - began
     assert not plan.found and plan.reason == NO_MOTION_PLAN and len(plan.waypoints) == 0
-    assert elapsed < 1.0 + 1.0 + 3.0  # both time limits plus slack for the straight-line check
+    # Both planners ran and stopped at their iteration budgets (not at the wall-clock safety net).
+    assert plan.iterations == {"rrt_connect": 300, "rrt_star": 200}
+    assert not plan.hit_time_cap
 
 
 def test_time_parametrise_respects_the_slowest_joint():
     waypoints = np.array([[0.0] * 6, [1.0, 0.5, 0, 0, 0, 0], [1.0, 0.5, 0, 0, 0, 2.0]])
     times = time_parametrise(waypoints, (1.0, 0.25, 1.0, 1.0, 1.0, 4.0))
     np.testing.assert_allclose(times, [0.0, 2.0, 2.5])
+
+
+def test_same_seed_gives_the_same_path():
+    home = np.asarray(HOME_Q)
+    q_start, q_goal = _ik_near(_down(0.40, -0.22, 0.0), home), _ik_near(_down(0.40, 0.22, 0.0), home)
+    checker = StateChecker(_wall())
+    config = MotionConfig(rrt_connect_iterations=20_000, seed=7)
+    first = plan_motion(q_start, q_goal, None, config, checker=checker)
+    assert first.found and first.method == "rrt_connect" and len(first.waypoints) > 2
+    # Another query with another seed in between: OMPL's seeds are reset per query, not per process.
+    other = plan_motion(q_start, q_goal, None, dataclasses.replace(config, seed=8), checker=checker)
+    again = plan_motion(q_start, q_goal, None, config, checker=checker)
+    np.testing.assert_array_equal(again.waypoints, first.waypoints)
+    assert again.iterations == first.iterations
+    assert other.found and not np.array_equal(other.waypoints, first.waypoints)
+
+
+def test_motion_config_rejects_bad_budgets():
+    for bad in (dict(rrt_connect_iterations=-1), dict(time_cap=0.0), dict(seed=-2)):
+        with pytest.raises(ValueError):
+            MotionConfig(**bad)
+
+
+def test_shortcut_path_jumps_to_the_farthest_reachable_waypoint_within_its_budget():
+    waypoints = np.arange(7.0)[:, None] * np.ones(6)  # waypoint k = (k, ..., k)
+    checked = []
+
+    def reach_two_ahead(a, b):  # a straight motion is free iff it spans at most 2 waypoints
+        checked.append((a[0], b[0]))
+        return b[0] - a[0] <= 2
+
+    path, checks = shortcut_path(waypoints, reach_two_ahead, max_checks=100)
+    np.testing.assert_array_equal(path[:, 0], [0, 2, 4, 6])
+    assert checks == len(checked) and (0.0, 6.0) not in checked  # start -> goal was checked before
+    path, checks = shortcut_path(waypoints, reach_two_ahead, max_checks=3)
+    assert checks == 3 and path[0, 0] == 0 and path[-1, 0] == 6
+    assert np.all(np.diff(path[:, 0]) >= 1) and np.all(np.diff(path[:, 0]) <= 2)
