@@ -32,7 +32,8 @@ from scipy.spatial import cKDTree
 
 VARIANTS = (
     "completion",  # the learned completion, k-NN PCA normals away from the centroid (episodes before the fix)
-    "fused",  # gpp.perception.pipeline.fuse_observation (the episodes' gt-seg / full cloud after the fix)
+    "completion-visibility",  # the learned completion, the reference code's visibility-oriented normals
+    "fused",  # fuse_observation with visibility normals: the episodes' gt-seg / full cloud after the fix
     "carved",  # the completion without the points in seen-empty space, nothing added
     "observed",  # the observed points only, the sensor's normals (gt-seg-no-comp)
     "observed-pca",  # the observed points only, normals estimated as the fusion does
@@ -71,26 +72,30 @@ class Args:
 
 
 def _completion_variants(names, obj, truth_points, truth_normals, fused_inputs, rng_seed):
-    """{variant: (points (N,3), normals (N,3))} world [m] for one perceived object."""
+    """{variant: (points (N,3), normals (N,3), observed (N,) bool: the row is a sensed point)} world [m]."""
     from gpp.evaluation.episodes import _completion_normals
+    from gpp.geometry.normals import visibility_normals
     from gpp.perception.pipeline import fuse_observation, in_seen_free_space, observed_normals
 
     depth, world_from_camera, camera, sensor_normals, n_points = fused_inputs
     completed = np.asarray(obj.completion_points, np.float64)
+    none = np.zeros(len(completed), bool)
     out = {}
     for name in names:
         rng = np.random.default_rng([rng_seed, VARIANTS.index(name)])
         if name == "completion":
-            out[name] = (completed, _completion_normals(completed))
+            out[name] = (completed, _completion_normals(completed), none)
+        elif name == "completion-visibility":
+            out[name] = (completed, visibility_normals(completed), none)
         elif name == "fused":
             cloud = fuse_observation(
-                obj, _completion_normals(completed), depth, world_from_camera, camera, n_points, rng
+                obj, visibility_normals(completed), depth, world_from_camera, camera, n_points, rng
             )
-            out[name] = (cloud.points, cloud.normals)
+            out[name] = (cloud.points, cloud.normals, cloud.observed)
         elif name == "carved":
             keep = completed[~in_seen_free_space(completed, depth, world_from_camera, camera)]
             rows = np.sort(rng.choice(len(keep), n_points, replace=len(keep) < n_points))
-            out[name] = (keep[rows], _completion_normals(keep[rows]))
+            out[name] = (keep[rows], _completion_normals(keep[rows]), np.zeros(n_points, bool))
         elif name in ("observed", "observed-pca"):
             sensed = np.asarray(obj.segment_points, np.float64)
             rows = np.sort(rng.choice(len(sensed), n_points, replace=len(sensed) < n_points))
@@ -98,16 +103,16 @@ def _completion_variants(names, obj, truth_points, truth_normals, fused_inputs, 
                 normals = sensor_normals[rows]
             else:
                 normals = observed_normals(sensed, world_from_camera[:3, 3])[rows]
-            out[name] = (sensed[rows], normals)
+            out[name] = (sensed[rows], normals, np.ones(n_points, bool))
         elif name == "oracle-normals":
             _, nearest = cKDTree(truth_points).query(completed)
-            out[name] = (completed, truth_normals[nearest])
+            out[name] = (completed, truth_normals[nearest], none)
         elif name == "oracle-shift":
             shifted = completed + (truth_points.mean(axis=0) - completed.mean(axis=0))
-            out[name] = (shifted, _completion_normals(shifted))
+            out[name] = (shifted, _completion_normals(shifted), none)
         elif name == "gt":
             rows = np.sort(rng.choice(len(truth_points), n_points, replace=len(truth_points) < n_points))
-            out[name] = (truth_points[rows], truth_normals[rows])
+            out[name] = (truth_points[rows], truth_normals[rows], np.zeros(n_points, bool))
     return out
 
 
@@ -271,9 +276,13 @@ def analyse(args: Args) -> dict:
                 cycle = _Cycle(planned, [o.gt_id for o in perceived], fixture_points, fixture_points)
                 runner._arrange([ep], [cycle])
                 for k, obj in enumerate(perceived):
-                    points, normals = clouds_by_variant[obj.gt_id][name]
+                    points, normals, observed = clouds_by_variant[obj.gt_id][name]
                     rng = np.random.default_rng([ep.seed, obj.gt_id, 11])
-                    found = sample_grasps(points, normals, args.grasps, rng, sampler).world_from_hand
+                    samples = sample_grasps(points, normals, args.grasps, rng, sampler)
+                    found = samples.world_from_hand
+                    sensed_contacts = (
+                        observed[samples.contacts].sum(axis=1) if len(found) else np.zeros(0, int)
+                    )
                     hands = np.tile(np.eye(4), (args.grasps, 1, 1))
                     hands[: len(found)] = found
                     goals = [g.world_from_obj for g in cycle.goals if g.object_index == k][:1]
@@ -297,6 +306,13 @@ def analyse(args: Args) -> dict:
                             "reasons_start": np.bincount(reason[start_ok], minlength=len(REASONS)).tolist(),
                             "reasons_direct": np.bincount(reason[direct], minlength=len(REASONS)).tolist(),
                             "first_direct": first_direct,
+                            # start-feasible grasps by how many of their extreme contacts are sensed
+                            "sensed_contacts_start": np.bincount(
+                                sensed_contacts[start_ok], minlength=3
+                            ).tolist(),
+                            "sensed_contacts_success": np.bincount(
+                                sensed_contacts[start_ok & (reason == 0)], minlength=3
+                            ).tolist(),
                             "geometry": _geometry(points, normals, *truth[obj.gt_id], args.beta),
                         }
                     )
@@ -325,7 +341,13 @@ def totals(rows: list[dict], names: list[str]) -> dict:
         geometry["centroid_offset_mm"] = np.mean(
             [r["geometry"]["centroid_offset_mm"] for r in mine], 0
         ).tolist()
+        sensed = np.sum([r["sensed_contacts_start"] for r in mine], axis=0) if mine else np.zeros(3)
+        sensed_ok = np.sum([r["sensed_contacts_success"] for r in mine], axis=0) if mine else np.zeros(3)
         out[name] = {
+            "sensed_contacts": {
+                "grasps": np.asarray(sensed).tolist(),
+                "successes": np.asarray(sensed_ok).tolist(),
+            },
             "objects": len(mine),
             "sampled": int(sum(r["sampled"] for r in mine)),
             "feasible_start": int(pooled.sum()),
@@ -338,41 +360,33 @@ def totals(rows: list[dict], names: list[str]) -> dict:
     return out
 
 
-def _print(result: dict) -> None:
-    from rich.console import Console
-    from rich.table import Table
+SHORT = ("success", "count!=1", "finger", "palm", "other obj", "table", "not antip")
 
-    table = Table(
-        title="Grasps sampled as the planner does, judged on the ground truth (start-feasible grasps)"
-    )
-    for column in (
-        "variant",
-        "objects",
-        "feasible",
-        *REASONS,
-        "success/object",
-        "first direct",
-        "within beta",
-        "normal err",
-        "flipped",
-    ):
-        table.add_column(column, justify="right")
+
+def format_table(result: dict) -> str:
+    """The totals as a plain-text table: reason fractions of start-feasible grasps, per-object success, the
+    first direct grasp's success (objects with one), cloud geometry vs the truth."""
+    head = f"{'variant':<22}{'obj':>4}{'feas':>6}" + "".join(f"{c:>10}" for c in SHORT)
+    head += f"{'succ/obj':>10}{'1st direct':>13}{'in beta':>9}{'n err':>7}{'flip':>7}"
+    lines = [
+        "start-feasible sampled grasps judged on the ground truth: fraction by first failing test",
+        head,
+    ]
     for name, t in result["totals"].items():
         g = t["geometry"]
-        table.add_row(
-            name,
-            str(t["objects"]),
-            str(t["feasible_start"]),
-            *[f"{f:.3f}" for f in t["reason_fractions"]],
-            "-" if t["success_per_object"] is None else f"{t['success_per_object']:.3f}",
-            "-"
-            if t["first_direct_success"] is None
-            else f"{t['first_direct_success']:.3f} ({t['objects_with_direct_grasp']})",
-            f"{g['within_beta']:.3f}",
-            f"{g['normal_error_deg_median']:.1f}",
-            f"{g['normals_flipped']:.3f}",
-        )
-    Console().print(table)
+        per_object = "-" if t["success_per_object"] is None else f"{t['success_per_object']:.3f}"
+        first = "-" if t["first_direct_success"] is None else f"{t['first_direct_success']:.2f}"
+        first += f" ({t['objects_with_direct_grasp']})"
+        row = f"{name:<22}{t['objects']:>4}{t['feasible_start']:>6}"
+        row += "".join(f"{f:>10.3f}" for f in t["reason_fractions"])
+        row += f"{per_object:>10}{first:>13}{g['within_beta']:>9.3f}{g['normal_error_deg_median']:>7.1f}"
+        row += f"{g['normals_flipped']:>7.3f}"
+        lines.append(row)
+    lines.append("by sensed extreme contacts (0 / 1 / 2 of the pair are sensed points): successes / grasps")
+    for name, t in result["totals"].items():
+        pairs = zip(t["sensed_contacts"]["successes"], t["sensed_contacts"]["grasps"], strict=True)
+        lines.append(f"{name:<22}" + "".join(f"{int(s):>8d} / {int(g):<6d}" for s, g in pairs))
+    return "\n".join(lines)
 
 
 def _plot(result: dict, path: Path) -> None:
@@ -406,7 +420,7 @@ def main(args: Args) -> int:
     result["seconds"] = time.perf_counter() - start
     (out / "grasp_failures.json").write_text(json.dumps(result, indent=1))
     _plot(result, out / "grasp_failures.png")
-    _print(result)
+    print(format_table(result))
     print(f"wrote {out / 'grasp_failures.json'} and {out / 'grasp_failures.png'} ({result['seconds']:.0f} s)")
     return 0
 

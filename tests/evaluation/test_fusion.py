@@ -87,3 +87,36 @@ def test_fusion_drops_seen_empty_space_and_replaces_seen_surface_by_sensed_point
     assert 0.35 < sensed.mean() < 0.65
     np.testing.assert_allclose(np.abs(fused.normals[sensed, 2]), 1.0, atol=1e-3)
     assert np.all(fused.normals[sensed, 2] > 0)  # oriented towards the camera
+
+
+def test_gt_seg_episodes_plan_on_fused_clouds_and_raw_completions_on_request(tmp_path):
+    """One canonical scene with the shipped completion: the fused planning clouds keep the completion's size,
+    carry sensed rows (Ubar = 1, exactly on the segment) and completed rows; fuse_observation=False gives
+    the raw completion. Compared on the same scene and perception seed."""
+    from gpp.evaluation.episodes import EpisodeConfig, RunOptions, _Runner
+    from gpp.evaluation.results import ResultsLog
+
+    clouds = {}
+    for fuse in (True, False):
+        config = EpisodeConfig(perception="gt-seg", motion_planning=False, fuse_observation=fuse)
+        runner = _Runner(
+            config,
+            0,
+            RunOptions(batch=1, workers=1, show_progress=False),
+            ResultsLog(tmp_path / "r.jsonl"),
+            None,
+        )
+        episode = runner._start(0)
+        (cycle,) = runner._sense_and_perceive([episode])
+        clouds[fuse] = cycle
+    fused, raw = clouds[True], clouds[False]
+    assert fused.gt_ids == raw.gt_ids and len(fused.objects) >= 1
+    sensed_rows = 0
+    for obj_fused, obj_raw in zip(fused.objects, raw.objects, strict=True):
+        assert obj_fused.cloud.shape == obj_raw.cloud.shape == (1024, 3)
+        np.testing.assert_allclose(np.linalg.norm(obj_fused.normals, axis=1), 1.0, atol=1e-4)
+        sensed = obj_fused.uncertainty == 1.0
+        sensed_rows += int(sensed.sum())
+        assert np.all(obj_raw.uncertainty < 1.0)  # raw completion: calibrated Ubar, never exactly 1
+        assert 0 < sensed.sum() < 1024  # both sensed and completed rows
+    assert sensed_rows > 0
