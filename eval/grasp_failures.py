@@ -291,7 +291,7 @@ def analyse(args: Args) -> dict:
                     feasible = np.asarray(feasibility(hands, columns, obstacles)[0])[: len(found)]
                     start_ok = feasible[:, 0]
                     direct = start_ok & feasible[:, -1] if goals else np.zeros(len(found), bool)
-                    reason, _ = _judge(truth, fixture_points, hands, obj.gt_id, runner.cost_config.antipodal)
+                    reason, _ = _judge(truth, fixture_points, hands, obj.gt_id, runner.judge_antipodal)
                     reason = reason[: len(found)]
                     first_direct = int(reason[np.argmax(direct)]) if direct.any() else None
                     objects_out.append(

@@ -460,6 +460,14 @@ class _Runner:
         workers = options.workers or min(options.batch, max(1, _cpu_count()))
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
         self.cost_config = task_cost_config(self.task_config)
+        # The judge: the task's cone on the dense ground truth with the judge's contact budget
+        # (gpp.geometry.judges.JUDGE_ANTIPODAL, 96 per finger: DESIGN.md tests every contact pair, and a flat
+        # patch of a 2 mm cloud holds ~200 points within 1 mm), not the planner kernels' 32.
+        from gpp.geometry.judges import JUDGE_ANTIPODAL
+
+        self.judge_antipodal = dataclasses.replace(
+            self.cost_config.antipodal, max_contacts_per_side=JUDGE_ANTIPODAL.max_contacts_per_side
+        )
         self.collision = task_collision_config(config.task)
 
     def close(self) -> None:
@@ -708,7 +716,7 @@ class _Runner:
         ]
         arm_ok = self._arm_ok(pick.q, clouds, cycle.fixture_points, pick.world_from_hand)
         judgement = _judge_grasp(
-            clouds, pick.world_from_hand, cycle.fixture_points, arm_ok, self.cost_config.antipodal
+            clouds, pick.world_from_hand, cycle.fixture_points, arm_ok, self.judge_antipodal
         )
         success = bool(np.asarray(judgement.success)[0])
         cycle.grasp_success.append(success)
