@@ -252,6 +252,16 @@ def main(args: Args) -> None:
     print(json.dumps(setup, indent=1))
     step_rows, settle_rows, sensor_rows = [], [], []
     settled: list = []
+
+    def write() -> None:  # after every batch, so a run cut short keeps the batches it finished
+        result = {
+            "setup": setup,
+            "env_steps_per_s": step_rows,
+            "scenes_settled_per_s": settle_rows,
+            "clouds_rendered_per_s": sensor_rows,
+        }
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(result, indent=1))
     for batch in batches:
         if args.anchor:
             qpos = _anchor_states(world, batch, args.seed)
@@ -259,6 +269,7 @@ def main(args: Args) -> None:
             qpos = _drop_states(world, objects, batch, config, args.seed)
         step_rows.append(bench_steps(world, qpos, steps, args.reference_cap, on_gpu, batch))
         print(_table("env-steps/s", step_rows[-1:], list(step_rows[-1])), flush=True)
+        write()
         if args.anchor:
             continue
         row, scenes = bench_settle(objects, args, config, batch, mjx_settle)
@@ -267,19 +278,13 @@ def main(args: Args) -> None:
         print(_table("scenes settled/s", settle_rows[-1:], list(settle_rows[-1])), flush=True)
         sensor_rows.append(bench_sensor(settled, batch, args.reference_cap))
         print(_table("clouds rendered/s", sensor_rows[-1:], list(sensor_rows[-1])), flush=True)
+        write()
     print()
     print(_table("env-steps/s", step_rows, list(step_rows[0])))
     if settle_rows:
         print(_table("scenes settled/s", settle_rows, list(settle_rows[-1])))
         print(_table("clouds rendered/s", sensor_rows, list(sensor_rows[0])))
-    result = {
-        "setup": setup,
-        "env_steps_per_s": step_rows,
-        "scenes_settled_per_s": settle_rows,
-        "clouds_rendered_per_s": sensor_rows,
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(result, indent=1))
+    write()
     print(f"wrote {args.out}")
 
 
