@@ -83,6 +83,9 @@ class EpisodeConfig:
     # fuse_observation: sensed points where the sensor saw the surface, completed points where it saw
     # nothing, none where it saw empty space); False: the raw completion (measured worse, docs/episodes.md)
     fuse_observation: bool = True
+    # m, the grasp sampler's hand boxes grown by this against its own object's cloud (GraspSamplerConfig:
+    # half the 5 mm voxel, the reference code's cubes); 0 tests voxel centroids as points
+    grasp_collision_margin: float = 0.0025
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -99,6 +102,8 @@ class EpisodeConfig:
                 raise GppError(f"{name} must be >= 1, got {value}")
         if self.temporary_places_per_iteration is not None and self.temporary_places_per_iteration < 0:
             raise GppError("temporary_places_per_iteration must be >= 0")
+        if self.grasp_collision_margin < 0:
+            raise GppError(f"grasp_collision_margin must be >= 0, got {self.grasp_collision_margin}")
         if self.cloud_points < 16:
             raise GppError(f"cloud_points must be >= 16, got {self.cloud_points}")
 
@@ -233,7 +238,9 @@ def _components(config: EpisodeConfig, sp: Any) -> Any:
     options = ComponentOptions.for_task(
         config.task,
         cost_config=cost_config,
-        grasp_sampler=dataclasses.replace(GraspSamplerConfig(), antipodal=cost_config.antipodal),
+        grasp_sampler=GraspSamplerConfig(
+            antipodal=cost_config.antipodal, collision_margin=config.grasp_collision_margin
+        ),
         motion_planning=config.motion_planning,
         task_weight=config.goal_weight(),
     )
