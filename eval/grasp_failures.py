@@ -397,7 +397,7 @@ def _plot(result: dict, path: Path) -> None:
 
     names = list(result["totals"])
     fractions = np.array([result["totals"][n]["reason_fractions"] for n in names])
-    fig, ax = plt.subplots(figsize=(9, 0.5 * len(names) + 2))
+    fig, ax = plt.subplots(figsize=(11, 0.5 * len(names) + 2))
     left = np.zeros(len(names))
     colours = plt.cm.tab10(np.arange(len(REASONS)))
     for k, reason in enumerate(REASONS):
@@ -405,7 +405,7 @@ def _plot(result: dict, path: Path) -> None:
         left += fractions[:, k]
     ax.invert_yaxis()
     ax.set_xlabel("fraction of start-feasible sampled grasps (ground-truth judge, first failing test)")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("Grasps sampled on each cloud variant, canonical scenes, gt segmentation")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
