@@ -45,6 +45,12 @@ class SPDataConfig:
     min_segment_points: int = 20  # segments below this are not completed (gpp.perception.pipeline)
     completer: str = ""  # checkpoint directory; "" = the shipped weights of the task
     segmenter: str = ""
+    # The cloud grasps and places are sampled on (and the networks read): the completion fused with the
+    # observation, with the reference code's completion normals, exactly as the episodes hand it to the
+    # planner (gpp.perception.pipeline.fuse_observation, gpp.geometry.normals.visibility_normals), so the
+    # predictors are trained on what they score at planning time; False: the raw completion with k-NN PCA
+    # normals (the first SP datasets).
+    fuse_observation: bool = True
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -82,6 +88,27 @@ _OVERSAMPLE = 3  # grasps sampled per grasp kept (many sampled hands reach below
 # Few, smaller sampler rounds: blobby completions admit many pairs but accept few hands, and the default
 # 8 rounds of up to 16384 candidates cost tens of seconds per object on a CPU worker.
 _SAMPLER = GraspSamplerConfig(max_rounds=3, max_batch=4096)
+
+
+def _planning_cloud(
+    obj: Any,
+    depth: np.ndarray | None,
+    world_from_camera: np.ndarray | None,
+    camera: Any,
+    n_points: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3) float32 points and outward normals of one perceived object, world frame [m]: fused with the
+    observation as the episodes do (depth given), else the raw completion with k-NN PCA normals."""
+    completed = np.asarray(obj.completion_points, np.float32)
+    if depth is None:
+        return completed, np.asarray(_normals(completed), np.float32)
+    from gpp.geometry.normals import visibility_normals
+    from gpp.perception.pipeline import fuse_observation
+
+    normals = visibility_normals(np.asarray(completed, np.float64))
+    fused = fuse_observation(obj, normals, depth, world_from_camera, camera, n_points, rng)
+    return np.asarray(fused.points, np.float32), np.asarray(fused.normals, np.float32)
 
 
 @jax.jit
@@ -184,13 +211,20 @@ def scene_samples(
         ]
     )
     place_jobs: list[tuple[int, np.ndarray, np.ndarray]] = []
+    depth = camera = world_from_camera = None
+    if config.fuse_observation and perceived:
+        from gpp.perception.pipeline import depth_image
+        from gpp.sensor.camera import CameraConfig, camera_views
+
+        camera = CameraConfig()
+        world_from_camera = camera_views(scene.task, camera)[0].world_from_camera  # the workspace view
+        depth = depth_image(np.asarray(cloud.points, np.float64)[first], world_from_camera, camera)
     for obj in perceived:
         if obj.gt_id < 0 or len(gt[obj.gt_id][0]) == 0:
             continue
         model = scene.objects[obj.gt_id]
-        points = np.asarray(obj.completion_points, np.float32)
+        points, normals = _planning_cloud(obj, depth, world_from_camera, camera, n_place, rng)
         if config.grasps_per_object > 0:
-            normals = np.asarray(_normals(points), np.float32)
             # Only grasps the planner could execute: its feasibility test rejects hands below the table
             # (the arm/IK tests are the planner's, not perception's). Oversample, keep the first n.
             size = config.grasps_per_object
