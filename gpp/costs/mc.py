@@ -27,6 +27,7 @@ from gpp.geometry.antipodal import (
     DEFAULT_ANTIPODAL,
     AntipodalConfig,
     columns_in_region,
+    cone_pairs,
     hand_columns,
 )
 from gpp.geometry.cloud import knn_indices, orient_like
@@ -267,19 +268,8 @@ def _pair_test_per_sample(left, right, y_min, y_max, antipodal: AntipodalConfig)
         & columns_in_region((rx, ry, rz), antipodal.half_extents)
         & (ry >= y_max - antipodal.contact_width)
     )
-    dx, dy, dz = lx[:, None] - rx[None, :], ly[:, None] - ry[None, :], lz[:, None] - rz[None, :]
-    length2 = dx * dx + dy * dy + dz * dz
-    dot_l = dx * lnx[:, None] + dy * lny[:, None] + dz * lnz[:, None]
-    dot_r = -(dx * rnx[None, :] + dy * rny[None, :] + dz * rnz[None, :])
-    c2 = antipodal.cos_theta * antipodal.cos_theta * length2
-    ok = (
-        left_ok[:, None]
-        & right_ok[None, :]
-        & (length2 > 0.0)
-        & (dot_l >= 0.0)
-        & (dot_r >= 0.0)
-        & (dot_l * dot_l >= c2)
-        & (dot_r * dot_r >= c2)
+    ok, _, _, _ = cone_pairs(
+        (lx, ly, lz, lnx, lny, lnz), (rx, ry, rz, rnx, rny, rnz), left_ok, right_ok, antipodal.cos_theta
     )
     return jnp.any(ok, axis=(0, 1))
 

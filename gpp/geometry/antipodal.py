@@ -94,10 +94,12 @@ def columns_in_region(cols, half_extents) -> jnp.ndarray:
 _inside = columns_in_region  # old private name, still imported by gpp.evaluation.episodes
 
 
-def _pair_test(left, right, left_ok, right_ok, cos_theta: float):
-    """left/right: tuples (px, py, pz, nx, ny, nz) of (K,) columns -> (any antipodal pair, cos_l, cos_r of
-    the first pair).
+def cone_pairs(left, right, left_ok, right_ok, cos_theta: float):
+    """Every left/right contact pair's antipodal test.
 
+    left/right: tuples (px, py, pz, nx, ny, nz) of (K, ...) hand-frame columns (trailing axes, e.g. M shape
+    samples, broadcast); left_ok/right_ok: (K, ...) bool. Returns (ok (K, K, ...) bool, length2, dot_l,
+    dot_r): the pair is a contact on both sides and the line between them lies in both friction cones.
     The cone tests are evaluated without square roots or divisions (d . n >= c |d| as d . n >= 0 and
     (d . n)^2 >= c^2 |d|^2, valid for c >= 0), which halves the time of this, the hottest loop.
     """
@@ -117,6 +119,13 @@ def _pair_test(left, right, left_ok, right_ok, cos_theta: float):
         & (dot_l * dot_l >= c2)
         & (dot_r * dot_r >= c2)
     )
+    return ok, length2, dot_l, dot_r
+
+
+def _pair_test(left, right, left_ok, right_ok, cos_theta: float):
+    """left/right: tuples (px, py, pz, nx, ny, nz) of (K,) columns -> (any antipodal pair, cos_l, cos_r of
+    the first pair)."""
+    ok, length2, dot_l, dot_r = cone_pairs(left, right, left_ok, right_ok, cos_theta)
     first_length = jnp.sqrt(length2[0, 0])
     first = first_length > 0.0
     safe = jnp.where(first, first_length, 1.0)
