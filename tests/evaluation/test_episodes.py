@@ -91,9 +91,14 @@ def test_episode_seeds_depend_on_seed_and_index_only():
     assert ep.episode_seed(1, 7) != seeds[7]
 
 
-def test_missing_weights_name_the_missing_file():
+def test_missing_weights_name_the_missing_file(tmp_path, monkeypatch):
+    import gpp.perception.success as success
+
+    monkeypatch.setattr(success, "WEIGHTS_DIR", tmp_path)  # an install without the SP weights
     with pytest.raises(GppError, match=r"sp_grasp.*config\.json is missing"):
         ep.load_sp(ep.EpisodeConfig(cost="sp"))
+    monkeypatch.undo()
+    assert ep.load_sp(ep.EpisodeConfig(cost="sp")) is not None  # the shipped weights
     assert ep.load_sp(ep.EpisodeConfig(cost="mc")) is None
     assert ep.load_perception(ep.EpisodeConfig(perception="gt")) == (None, None)
 
