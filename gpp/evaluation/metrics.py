@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
@@ -140,7 +141,11 @@ def ttest_greater(treatment: Sequence[float] | np.ndarray, baseline: Sequence[fl
     b = np.asarray(baseline, dtype=np.float64).reshape(-1)
     if t.size < 2 or b.size < 2 or (np.ptp(t) == 0 and np.ptp(b) == 0):
         return math.nan
-    return float(stats.ttest_ind(t, b, equal_var=True, alternative="greater").pvalue)
+    with warnings.catch_warnings():
+        # scipy warns of "catastrophic cancellation" when one sample is constant (e.g. all successes); the
+        # pooled variance is still > 0 here, so the p-value is well defined (tested against the formula).
+        warnings.filterwarnings("ignore", message="Precision loss occurred", category=RuntimeWarning)
+        return float(stats.ttest_ind(t, b, equal_var=True, alternative="greater").pvalue)
 
 
 def ttest_greater_by_hand(
