@@ -112,7 +112,7 @@ def run(args: Args) -> int:
         from gpp.errors import unknown_name
 
         raise unknown_name("task", task, list(TASK_THRESHOLD))
-    first = cloud["view"] == 0  # the workspace view (packing adds a view into the box, blocks one over the row)
+    first = cloud["view"] == 0  # the workspace view (packing adds one into the box, blocks one over the row)
     points, ids = cloud["points"][first], cloud["ids"][first]
     completer = load_checkpoint(args.completer or default_weights("completion", task), "completion")
     segmenter = None
