@@ -8,7 +8,8 @@
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
 # Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and large params are
 # split (rejoin with `cat params.part.* > params.msgpack`). Run from the repository root with carry [".whl"]
-# (/work/shared/tools/gpu-wheels.sh embreex ompl==2.0.1). Example:
+# (/work/shared/tools/gpu-wheels.sh embreex ompl==2.0.1, then `rm .whl/pyopengl-*.whl`: with MUJOCO_GL=disable
+# nothing imports OpenGL, and without it the wheels and the repository fit the 64 MiB a call carries). Example:
 #   STAGES="perception" DATA_S=110 SEG_S=170 SHAPE_S=140 UNC_S=30 bash eval/gpu_session.sh
 set -uo pipefail
 export MUJOCO_GL=disable  # no GL context is needed; the image's EGL is unusable from the wheels
