@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from collections.abc import Callable
 
 import jax
 import numpy as np
@@ -200,24 +201,48 @@ def sample_grasps(
     empty = GraspSamples(np.zeros((0, 4, 4)), np.zeros((0, 2), np.int64), 0)
     if n <= 0 or len(pairs) == 0:
         return empty
+    poses, contacts, tested = sample_in_rounds(
+        points, pairs, n, rng, config, lambda poses: check_grasps(points, normals, poses, config)
+    )
+    if not len(poses):
+        return empty
+    return GraspSamples(poses, contacts.astype(np.int64), tested)
+
+
+def sample_in_rounds(
+    points: np.ndarray,
+    pairs: np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+    config: GraspSamplerConfig,
+    check: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray | None]],
+) -> tuple[np.ndarray, np.ndarray | None, int]:
+    """The sampler's rounds: draw hands on random `pairs` (a random roll about the closing axis and depth
+    each), keep those `check(poses (B, 4, 4)) -> (ok (B,) bool, per-pose data (B, ...) or None)` accepts,
+    until n are kept or `config.max_rounds` rounds are done. Each round is sized from the acceptance rate
+    measured so far, so that one round usually suffices.
+
+    Returns (kept poses (<= n, 4, 4), their per-pose data or None, hands tested). The random draws depend
+    only on rng, pairs and the acceptances, so samplers with different checks draw the same hands.
+    """
     half_depth = config.antipodal.half_extents[2]
-    kept_poses, kept_contacts, tested, accepted = [], [], 0, 0
+    kept_poses, kept_data, tested, accepted = [], [], 0, 0
     for _ in range(config.max_rounds):
         missing = n - accepted
         if missing <= 0:
             break
-        # size the round from the acceptance measured so far, so that one round usually suffices
         acceptance = accepted / tested if tested else config.initial_acceptance
         batch = int(np.clip(np.ceil(1.3 * missing / max(acceptance, 1e-3)), 64, config.max_batch))
         chosen = pairs[rng.integers(0, len(pairs), batch)]
         poses = hand_poses_from_pairs(
             points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
         )
-        ok, contacts = check_grasps(points, normals, poses, config)
+        ok, data = check(poses)
         tested += batch
-        kept_poses.append(poses[ok][:missing])
-        kept_contacts.append(contacts[ok][:missing])
-        accepted += len(kept_poses[-1])
-    if not kept_poses:
-        return empty
-    return GraspSamples(np.concatenate(kept_poses), np.concatenate(kept_contacts).astype(np.int64), tested)
+        keep = np.flatnonzero(np.asarray(ok))[:missing]
+        kept_poses.append(poses[keep])
+        if data is not None:
+            kept_data.append(np.asarray(data)[keep])
+        accepted += len(keep)
+    poses = np.concatenate(kept_poses) if kept_poses else np.zeros((0, 4, 4))
+    return poses, (np.concatenate(kept_data) if kept_data else None), tested

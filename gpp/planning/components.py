@@ -26,7 +26,7 @@ from gpp.geometry.grasps import (
     DEFAULT_GRASP_SAMPLER,
     GraspSamplerConfig,
     antipodal_pairs,
-    hand_poses_from_pairs,
+    sample_in_rounds,
 )
 from gpp.geometry.placements import placements_from_poses, sample_temporary_places, support_facets
 from gpp.planning.regrasp import Components, CostWeights, MotionResult, ObjectFrameCloud
@@ -143,25 +143,20 @@ def sample_grasp_poses(
     padded_points, mask, padded_normals = pad_cloud(points, _bucket(len(points)), normals)
     voxels = voxel_downsample(points, config.collision_voxel)
     padded_voxels, voxel_mask = pad_cloud(voxels, _bucket(len(voxels)))
-    half_depth = config.antipodal.half_extents[2]
-    kept, tested, accepted = [], 0, 0
-    for _ in range(config.max_rounds):
-        missing = n - accepted
-        if missing <= 0:
-            break
-        acceptance = accepted / tested if tested else config.initial_acceptance
-        batch = int(np.clip(np.ceil(1.3 * missing / max(acceptance, 1e-3)), 64, config.max_batch))
-        chosen = pairs[rng.integers(0, len(pairs), batch)]
-        poses = hand_poses_from_pairs(
-            points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
-        )
-        ok = check_grasp_poses(
-            padded_points, padded_normals, mask, padded_voxels, voxel_mask, poses, config.antipodal
-        )
-        tested += batch
-        kept.append(poses[ok][:missing])
-        accepted += len(kept[-1])
-    return np.concatenate(kept) if kept else np.zeros((0, 4, 4))
+    poses, _, _ = sample_in_rounds(
+        points,
+        pairs,
+        n,
+        rng,
+        config,
+        lambda poses: (
+            check_grasp_poses(
+                padded_points, padded_normals, mask, padded_voxels, voxel_mask, poses, config.antipodal
+            ),
+            None,
+        ),
+    )
+    return poses
 
 
 class GeometrySampler:

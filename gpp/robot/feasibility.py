@@ -51,12 +51,9 @@ def feasibility_single(
     """
     dtype = world_from_hand.dtype
     q_reference = q_reference.astype(dtype)
-    above = world_from_hand[2, 3] > config.table_z
-    solutions, valid = ik_single(world_from_hand @ jnp.asarray(HAND_FROM_FLANGE, dtype))
-    solutions = nearest_equivalent(solutions, q_reference[None, :])
-    candidate = valid & within_limits(solutions)
-    region_ok = closing_region_empty(world_from_hand, obstacles, config)
-    hand_ok = hand_collision_free(world_from_hand, obstacles, config)
+    above, solutions, candidate, region_ok, hand_ok = _hand_stage(
+        world_from_hand, obstacles, q_reference, config
+    )
     arm_ok = jax.vmap(lambda q: arm_collision_free(q, obstacles, config))(solutions)
     free = candidate & arm_ok & hand_ok & region_ok & above
     distance = jnp.where(free, jnp.sum((solutions - q_reference[None, :]) ** 2, axis=1), jnp.inf)
