@@ -135,7 +135,7 @@ def main(args: Args) -> None:
     from gpp.costs.mc import MCConfig, mc_grasp_counts, sample_shapes
     from gpp.costs.scoring import CostConfig, score_grasps_and_places
     from gpp.costs.sp import SPModels
-    from gpp.geometry.grasps import sample_grasps
+    from gpp.geometry.grasps import GraspSamplerConfig, sample_grasps
     from gpp.geometry.placements import sample_temporary_places
     from gpp.geometry.reference import np_antipodal
 
@@ -152,7 +152,10 @@ def main(args: Args) -> None:
         )
     console = Console()
     obj, points, normals, completion, segmentation = _cloud(args.category, args.points, args.seed)
-    grasps = sample_grasps(points, normals, args.grasps, args.seed).world_from_hand
+    # the shipped sampler grows the finger boxes by half a 5 mm voxel, which admits only a few grasps on a
+    # mug's thin walls; cost throughput needs G grasps on one cloud, so the bench samples without the margin
+    sampler = GraspSamplerConfig(collision_margin=0.0)
+    grasps = sample_grasps(points, normals, args.grasps, args.seed, sampler).world_from_hand
     if len(grasps) < args.grasps:
         raise SystemExit(f"the cloud admitted only {len(grasps)} grasps")
     places = sample_temporary_places(points, args.places, args.seed)

@@ -145,8 +145,14 @@ def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: 
     pooled = P.PhysicsConfig("mujoco", n_threads=threads)
     P.simulate(model, qpos[: min(batch, threads)], qvel[: min(batch, threads)], 2, pooled)  # start the pool
     row["rollout_threads"] = threads
+    # rollout's rate is per scene-step once every thread has work: 32 scenes a thread measure it, so a
+    # 4096-scene batch does not spend a minute on the reference
+    n_pooled = min(batch, max(cap, 32 * threads))
+    row["rollout_scenes"] = n_pooled
     row["rollout_all_threads"] = (
-        batch * c_steps / _timed(lambda: P.simulate(model, qpos, qvel, c_steps, pooled))
+        n_pooled
+        * c_steps
+        / _timed(lambda: P.simulate(model, qpos[:n_pooled], qvel[:n_pooled], c_steps, pooled))
     )
     # MJX: compile once, then time
     mjx_config = P.PhysicsConfig("mjx")
@@ -164,10 +170,13 @@ def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: 
 def bench_settle(objects, args: Args, config: S.SceneConfig, batch: int, mjx: bool) -> tuple[dict, list]:
     row: dict = {"batch": batch}
     group = dataclasses.replace(config, scenes_per_object_set=batch)
-    c_config = dataclasses.replace(group, physics=P.PhysicsConfig("mujoco"))
+    # the C reference settles at most 4 scenes a thread (its rate is per scene); the sensor tiles them
+    n_c = min(batch, max(args.reference_cap, 4 * P.cpu_threads()))
+    c_config = dataclasses.replace(group, physics=P.PhysicsConfig("mujoco"), scenes_per_object_set=n_c)
     start = time.perf_counter()
-    scenes = S.make_scenes(args.task, list(objects), batch, args.seed + 1, c_config)
-    row["mujoco_rollout"] = batch / (time.perf_counter() - start)
+    scenes = S.make_scenes(args.task, list(objects), n_c, args.seed + 1, c_config)
+    row["mujoco_rollout"] = n_c / (time.perf_counter() - start)
+    row["mujoco_scenes"] = n_c
     if mjx:
         j_config = dataclasses.replace(group, physics=P.PhysicsConfig("mjx"))
         S.make_scenes(args.task, list(objects), batch, args.seed + 2, j_config)  # compile

@@ -60,12 +60,15 @@ bench() {  # bench <name> <seconds, at most the time left> <output suffix> <args
 }
 sp_cost=""
 [ -f assets/weights/sp_grasp/default/config.json ] && sp_cost=sp
-bench sim 100 "" --batches 1 16 256 4096 --max-hull-vertices 16 --iterations 4
+# largest batch first: each batch size pays its own MJX compilation (about 50 s), and JSON is written per batch
+# shellcheck disable=SC2086
+bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-vertices 16 --iterations 4
 bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # all costs jitted, then the NumPy-reference planner on the cheap-to-reference costs (mc's loop: ~7 s/iteration)
 bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
 bench planner 45 _ref --objects 1 --costs step gq cu
-bench episodes 150 "" --episodes 32 --batch 16 --iterations 20 --grasps 500 --places 3
+bench episodes "${EPISODES_S:-150}" "" --episodes "${EPISODES_N:-32}" --batch 16 --iterations 20 --grasps 500 \
+  --places 3
 bench costs 60 "" --throughput-grasps 10000 --throughput-samples 256 --reference-fraction 0.1 --no-normals \
   --repeats 3
 ls -la "$OUT" "$OUT"/*

@@ -316,8 +316,8 @@ class RunOptions:
     """How a run is carried out (not part of the results' configuration).
 
     batch: episodes stepped in lockstep. workers: planner threads (None: min(batch, CPU cores)).
-    png_dir: write each cycle's regrasp plan picture there. physics_backend: "auto" (MJX on GPU, C MuJoCo
-    on CPU), "mjx" or "mujoco". sensor_backend: gpp.sensor.camera backend.
+    png_dir: write each cycle's regrasp plan picture there. physics_backend: "auto" (C MuJoCo: each episode
+    has its own model, so MJX would recompile per episode), "mjx" or "mujoco". sensor_backend: gpp.sensor.camera backend.
     """
 
     batch: int = 4
@@ -461,7 +461,11 @@ class _Runner:
         from gpp.sensor.camera import camera_views
 
         self.world_from_camera = camera_views(config.task, self.camera)[0].world_from_camera  # view 0
-        self.physics = PhysicsConfig(backend=options.physics_backend)
+        # "auto" is C MuJoCo here, GPU or not: every episode builds its own world (its own meshes), so MJX,
+        # which batches one shared model, would recompile for each episode (about 50 s on an H100) and judge
+        # one scene at a time. Sensor, networks and cost scoring still run on the accelerator.
+        physics_backend = "mujoco" if options.physics_backend == "auto" else options.physics_backend
+        self.physics = PhysicsConfig(backend=physics_backend)
         self.scene_config = SceneConfig(physics=self.physics)
         self.world_config = WorldConfig()
         workers = options.workers or min(options.batch, max(1, _cpu_count()))
