@@ -6,6 +6,7 @@
 #   sp          generate SP data with the shipped perception weights and train both SP networks
 #               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp, $OUT/sp_eval.log
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
+#   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
 # Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and large params are
 # split (rejoin with `cat params.part.* > params.msgpack`). Run from the repository root with carry [".whl"]
 # (/work/shared/tools/gpu-wheels.sh embreex ompl==2.0.1, then `rm .whl/pyopengl-*.whl`: with MUJOCO_GL=disable
@@ -71,4 +72,23 @@ bench episodes "${EPISODES_S:-150}" "" --episodes "${EPISODES_N:-32}" --batch 16
   --places 3
 bench costs 60 "" --throughput-grasps 10000 --throughput-samples 256 --reference-fraction 0.1 --no-normals \
   --repeats 3
+# episodes with `gpp eval` for the time left ($EVAL_COSTS, e.g. "step mc sp", and $EVAL_ARGS, e.g. "--task
+# canonical --split test2 --episodes 200 --batch 8"): results are JSON lines written as episodes finish, so a run cut by the call's end
+# keeps what it finished and resumes here (copy $OUT/eval/results/*.jsonl into the local run's results/)
+if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
+  echo "== gpp eval $EVAL_ARGS ($(left)s)"
+  eval_start=$(date +%s)
+  # one process per cost in $EVAL_COSTS, side by side (each its own JSON lines file), so every cost gets
+  # episodes before the call ends; GPU memory is allocated on demand so the processes share the card
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false
+  budget=$(( $(left) - 5 ))
+  for cost in ${EVAL_COSTS:-step}; do
+    # shellcheck disable=SC2086
+    timeout "$budget" python3 -m gpp.cli eval --cost "$cost" $EVAL_ARGS --out "$OUT/eval" > "$OUT/eval_$cost.log" 2>&1 &
+  done
+  wait
+  for cost in ${EVAL_COSTS:-step}; do tail -c 600 "$OUT/eval_$cost.log" | quiet; echo; done
+  echo "eval wall ${eval_start}..$(date +%s): $(( $(date +%s) - eval_start )) s"
+  wc -l "$OUT"/eval/results/*.jsonl
+fi
 ls -la "$OUT" "$OUT"/*
