@@ -4,10 +4,16 @@ Pre-filter point pairs that pass the cone test and fit the gripper (distance < 0
 pair, centre the hand at its midpoint with y along the pair, rotate U(0, 2 pi) about y, offset
 U(-0.0375, 0.0375) along z; keep samples that are antipodal on the cloud and whose finger/palm boxes miss
 the cloud voxelised at 5 mm. As in the reference code (GeomPickPlace `CheckHandObjectCollision`, which adds a
-5 mm cube at every voxel as the obstacle), a voxel is a volume, not a point: the sampler's finger and palm
-boxes are grown by half a voxel (`SamplerGripper`), so a hand is rejected when it comes within 2.5 mm of a
-voxel centroid. Pose maths and bookkeeping are host NumPy; the checks run as one jitted, vmapped batch per
-round.
+5 mm cube at every voxel as the obstacle and checks its floating Robotiq 2F-85 at its default joint values,
+i.e. fully open), a voxel is a volume, not a point: the sampler's finger and palm boxes are grown by half a
+voxel (`SamplerGripper`), so a hand is rejected when it comes within 2.5 mm of a voxel centroid, and the
+fingers are checked at the full 85 mm opening.
+
+Ours, for speed (same distribution of accepted grasps): pairs that no roll and no offset can make
+collision-free are dropped once per cloud (`blocked_pairs`, an exact test), and each call tests at most
+`max_candidates_per_grasp * n` candidates, in rounds sized from the measured acceptance (which callers
+may carry over from earlier calls on the same cloud). Pose maths and bookkeeping are host NumPy; the
+checks run as jitted, vmapped batches.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import numpy as np
@@ -59,10 +66,18 @@ class GraspSamplerConfig:
     initial_acceptance: float = 0.25  # assumed fraction of candidates kept, before one round measures it
     max_batch: int = 16384  # candidate poses checked per round at most
     max_rounds: int = 8  # give up after this many rounds (returns fewer grasps)
+    # Candidates tested per call at most, per grasp asked for (500 -> 16,000: one full round). Objects whose
+    # acceptance is below ~1/32 return fewer than n grasps per call instead of testing up to
+    # max_rounds * max_batch (131,072) candidates; the reference code tests n candidates per iteration
+    # and keeps the survivors. Ours.
+    max_candidates_per_grasp: float = 32.0
+    prune_blocked_pairs: bool = True  # drop pairs that cannot give a collision-free hand (exact); ours
 
     def __post_init__(self) -> None:
         if self.collision_margin < 0.0:
             raise ValueError(f"collision_margin must be >= 0, got {self.collision_margin}")
+        if self.max_candidates_per_grasp <= 0.0:
+            raise ValueError(f"max_candidates_per_grasp must be > 0, got {self.max_candidates_per_grasp}")
         gripper = self.antipodal.gripper
         base = {f.name: getattr(gripper, f.name) for f in dataclasses.fields(GripperConfig)}
         wanted = SamplerGripper(**base, collision_margin=self.collision_margin)
@@ -110,6 +125,91 @@ def antipodal_pairs(
         i, j = np.nonzero(ok)
         out.append(np.stack([i + start, j], axis=1))
     return np.concatenate(out, axis=0) if out else np.zeros((0, 2), np.int64)
+
+
+def blocked_pairs(
+    points: np.ndarray,
+    pairs: np.ndarray,
+    voxels: np.ndarray,
+    gripper: GripperConfig,
+    half_depth: float,
+) -> np.ndarray:
+    """Host: (P,) bool, True for the pairs on which every hand the sampler can draw hits a voxel centroid.
+
+    A hand on pair (a, b) has y along b - a and its origin at the midpoint m moved by an offset o,
+    |o| <= half_depth, along its z axis, which rolls freely about y. A centroid c has hand coordinates
+    y = (c - m) . y (fixed by the pair), and x, z with |x| <= r, |z| <= r + |o|, where r is c's distance
+    from the pair's line. So if some collision box spans y and contains |x| <= r and |z| <= r + half_depth
+    (a finger box with r <= its x half-width and r + half_depth <= its z half-height), every roll and
+    offset collides: the pair can never give a collision-free grasp, and dropping it changes nothing but
+    the number of candidates wasted (the accepted grasps keep their distribution). On a mug as wide as
+    the opening (86 mm; its pairs are 80-85 mm chords whose contacts lie within 2.5 mm of the open
+    fingers) this drops 93 % of the pairs, on the benchmark's car and bottle 0-2 %.
+
+    points: (N, 3) [m]; pairs: (P, 2) int; voxels: (V, 3) centroids [m], same frame;
+    gripper: the sampler's (grown) boxes; half_depth: the largest |offset| drawn [m].
+    """
+    from scipy.spatial import cKDTree
+
+    pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+    blocked = np.zeros(len(pairs), bool)
+    boxes = []
+    for lo, hi in gripper.collision_boxes():
+        # largest distance from the pair's line that is inside the box for every roll and offset
+        radius = min(-lo[0], hi[0], -lo[2] - half_depth, hi[2] - half_depth) - 1e-6  # 1 um: float32 safety
+        if radius > 0.0:
+            boxes.append((lo[1] + 1e-6, hi[1] - 1e-6, radius))
+    if not boxes or not len(pairs) or not len(voxels):
+        return blocked
+    points = np.asarray(points, np.float64)
+    voxels = np.asarray(voxels, np.float64)
+    a, b = points[pairs[:, 0]], points[pairs[:, 1]]
+    axis = b - a
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    mid = 0.5 * (a + b)
+    tree = cKDTree(voxels)
+    for y_lo, y_hi, radius in boxes:
+        # candidates: centroids within the ball around the middle of the box's stretch of the pair's line
+        centre = mid + 0.5 * (y_lo + y_hi) * axis
+        ball = float(np.hypot(0.5 * (y_hi - y_lo), radius))
+        near = cKDTree(centre).sparse_distance_matrix(tree, ball, output_type="ndarray")
+        if not len(near):
+            continue
+        owner = near["i"].astype(np.int64)
+        rel = voxels[near["j"]] - mid[owner]
+        y = np.einsum("ck,ck->c", rel, axis[owner])
+        r2 = np.einsum("ck,ck->c", rel, rel) - y * y
+        hit = (y >= y_lo) & (y <= y_hi) & (r2 <= radius * radius)
+        blocked[owner[hit]] = True
+    return blocked
+
+
+def sampler_pairs(
+    points: np.ndarray,
+    normals: np.ndarray,
+    rng: np.random.Generator,
+    config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+    voxels: np.ndarray | None = None,
+) -> np.ndarray:
+    """Host: the (P, 2) int pairs the sampler draws from: `antipodal_pairs` on at most
+    `config.max_pair_points` points (a random subset from rng beyond that), less the `blocked_pairs`
+    (if `config.prune_blocked_pairs`). voxels: the collision voxels (default: `points` voxelised at
+    `config.collision_voxel`)."""
+    points = np.asarray(points, np.float32)
+    normals = np.asarray(normals, np.float32)
+    subset = np.arange(len(points))
+    if len(points) > config.max_pair_points:
+        subset = np.sort(rng.choice(len(points), config.max_pair_points, replace=False))
+    pairs = antipodal_pairs(
+        points[subset], normals[subset], config.antipodal.cos_theta, config.antipodal.gripper.max_width
+    )
+    pairs = subset[pairs]
+    if config.prune_blocked_pairs and len(pairs):
+        if voxels is None:
+            voxels = voxel_downsample(points, config.collision_voxel)
+        half_depth = config.antipodal.half_extents[2]
+        pairs = pairs[~blocked_pairs(points, pairs, voxels, config.antipodal.gripper, half_depth)]
+    return pairs
 
 
 def hand_poses_from_pairs(
@@ -184,29 +284,41 @@ def sample_grasps(
     """Sample up to `n` antipodal, collision-free grasps on one cloud.
 
     points, normals: (N, 3) [m], outward unit normals, any frame (poses come back in it); rng: numpy
-    Generator or seed; pairs: precomputed `antipodal_pairs` (reused across planner iterations).
-    Returns fewer than n grasps when the cloud admits few (after `config.max_rounds` rounds).
+    Generator or seed; pairs: precomputed `sampler_pairs` (reused across planner iterations).
+    Returns fewer than n grasps when the cloud admits few (`config.max_candidates_per_grasp` * n
+    candidates tested, at most `config.max_rounds` rounds).
     """
     rng = np.random.default_rng(rng)
     points = np.asarray(points, np.float32)
     normals = np.asarray(normals, np.float32)
     if pairs is None:
-        subset = np.arange(len(points))
-        if len(points) > config.max_pair_points:
-            subset = np.sort(rng.choice(len(points), config.max_pair_points, replace=False))
-        pairs = antipodal_pairs(
-            points[subset], normals[subset], config.antipodal.cos_theta, config.antipodal.gripper.max_width
-        )
-        pairs = subset[pairs]
+        pairs = sampler_pairs(points, normals, rng, config)
     empty = GraspSamples(np.zeros((0, 4, 4)), np.zeros((0, 2), np.int64), 0)
     if n <= 0 or len(pairs) == 0:
         return empty
-    poses, contacts, tested = sample_in_rounds(
-        points, pairs, n, rng, config, lambda poses: check_grasps(points, normals, poses, config)
+    rounds = sample_in_rounds(
+        points, pairs, n, rng, config, lambda poses, _: check_grasps(points, normals, poses, config)
     )
-    if not len(poses):
-        return empty
-    return GraspSamples(poses, contacts.astype(np.int64), tested)
+    if not len(rounds.poses):
+        return GraspSamples(empty.world_from_hand, empty.contacts, rounds.tested)
+    return GraspSamples(rounds.poses, rounds.data.astype(np.int64), rounds.tested)
+
+
+class SampledRounds(NamedTuple):
+    """What `sample_in_rounds` returns: poses (<= n, 4, 4) kept, in candidate order; data: their per-pose
+    check data (or None); tested: candidates drawn and checked; looked, passed: the candidates that the
+    acceptance is measured on and how many of them passed (see `sample_in_rounds`)."""
+
+    poses: np.ndarray
+    data: np.ndarray | None
+    tested: int
+    looked: int
+    passed: int
+
+    @property
+    def acceptance(self) -> float | None:
+        """Measured fraction of candidates accepted (None if nothing was checked)."""
+        return self.passed / self.looked if self.looked else None
 
 
 def sample_in_rounds(
@@ -215,34 +327,46 @@ def sample_in_rounds(
     n: int,
     rng: np.random.Generator,
     config: GraspSamplerConfig,
-    check: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray | None]],
-) -> tuple[np.ndarray, np.ndarray | None, int]:
+    check: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray | None]],
+    acceptance: float | None = None,
+) -> SampledRounds:
     """The sampler's rounds: draw hands on random `pairs` (a random roll about the closing axis and depth
-    each), keep those `check(poses (B, 4, 4)) -> (ok (B,) bool, per-pose data (B, ...) or None)` accepts,
-    until n are kept or `config.max_rounds` rounds are done. Each round is sized from the acceptance rate
-    measured so far, so that one round usually suffices.
+    each) and keep, in candidate order, those that `check(poses (B, 4, 4), needed) -> (ok (B,) bool,
+    per-pose data (B, ...) or None)` accepts, until n are kept, `config.max_candidates_per_grasp * n`
+    candidates are drawn or `config.max_rounds` rounds are done.
 
-    Returns (kept poses (<= n, 4, 4), their per-pose data or None, hands tested). The random draws depend
-    only on rng, pairs and the acceptances, so samplers with different checks draw the same hands.
+    `check` must answer every candidate up to its `needed`-th accepted one (later ones may be left False:
+    they are never kept), so a check may stop early. Each round is sized from the acceptance measured so
+    far in this call (before the first round: `acceptance`, e.g. measured by an earlier call on the same
+    cloud, else `config.initial_acceptance`); the measurement counts candidates only up to the last one
+    kept in a round that was filled, so it does not depend on how far a check looked beyond that.
+    The random draws depend only on rng, pairs, n, `acceptance` and the check's answers up to there, so
+    samplers with different checks that agree draw the same hands.
     """
     half_depth = config.antipodal.half_extents[2]
-    kept_poses, kept_data, tested, accepted = [], [], 0, 0
+    budget = max(64, int(np.ceil(config.max_candidates_per_grasp * n)))
+    prior = config.initial_acceptance if acceptance is None else float(acceptance)
+    kept_poses, kept_data = [], []
+    drawn = looked = passed = kept = 0
     for _ in range(config.max_rounds):
-        missing = n - accepted
-        if missing <= 0:
+        missing = n - kept
+        if missing <= 0 or drawn >= budget:
             break
-        acceptance = accepted / tested if tested else config.initial_acceptance
-        batch = int(np.clip(np.ceil(1.3 * missing / max(acceptance, 1e-3)), 64, config.max_batch))
+        rate = passed / looked if looked else prior
+        batch = int(np.clip(np.ceil(1.3 * missing / max(rate, 1e-3)), 64, config.max_batch))
+        batch = min(batch, budget - drawn)
         chosen = pairs[rng.integers(0, len(pairs), batch)]
         poses = hand_poses_from_pairs(
             points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
         )
-        ok, data = check(poses)
-        tested += batch
-        keep = np.flatnonzero(np.asarray(ok))[:missing]
+        ok, data = check(poses, missing)
+        keep = np.flatnonzero(np.asarray(ok, bool))[:missing]
+        drawn += batch
+        looked += int(keep[-1]) + 1 if len(keep) == missing else batch
+        passed += len(keep)
         kept_poses.append(poses[keep])
         if data is not None:
             kept_data.append(np.asarray(data)[keep])
-        accepted += len(keep)
+        kept += len(keep)
     poses = np.concatenate(kept_poses) if kept_poses else np.zeros((0, 4, 4))
-    return poses, (np.concatenate(kept_data) if kept_data else None), tested
+    return SampledRounds(poses, np.concatenate(kept_data) if kept_data else None, drawn, looked, passed)

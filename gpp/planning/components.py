@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import numpy as np
@@ -25,8 +25,9 @@ from gpp.geometry.collision import hand_collides
 from gpp.geometry.grasps import (
     DEFAULT_GRASP_SAMPLER,
     GraspSamplerConfig,
-    antipodal_pairs,
+    SampledRounds,
     sample_in_rounds,
+    sampler_pairs,
 )
 from gpp.geometry.placements import placements_from_poses, sample_temporary_places, support_facets
 from gpp.planning.regrasp import Components, CostWeights, MotionResult, ObjectFrameCloud
@@ -99,11 +100,14 @@ def check_grasp_poses(
     voxel_mask: np.ndarray,
     poses: np.ndarray,
     config: AntipodalConfig,
+    needed: int | None = None,
 ) -> np.ndarray:
     """(B, 4, 4) candidate hand poses -> (B,) bool antipodal and collision-free, the check of
     `gpp.geometry.grasps.check_grasps` in two stages: the hand-collision test (about 15x cheaper) on every
-    candidate, then the antipodal test only on the collision-free ones (13-50 % of them here). Same
-    answers as testing both on every candidate; fixed chunk shapes, so each kernel compiles once."""
+    candidate, then the antipodal test on the collision-free ones in candidate order, stopping once
+    `needed` have passed (later candidates are answered False; None: test all). Same answers as testing
+    both on every candidate up to the `needed`-th accepted one; fixed chunk shapes, so each kernel
+    compiles once."""
     poses = np.asarray(poses, np.float32)
     free = ~_chunked(
         functools.partial(_hand_hits, gripper=config.gripper),
@@ -114,15 +118,86 @@ def check_grasp_poses(
     )
     ok = np.zeros(len(poses), bool)
     survivors = np.flatnonzero(free)
-    ok[survivors] = _chunked(
-        functools.partial(_antipodal_ok, config=config),
-        poses[survivors],
-        ANTIPODAL_CHUNK,
-        padded_points,
-        padded_normals,
-        mask,
-    )
+    antipodal = functools.partial(_antipodal_ok, config=config)
+    found = 0
+    for start in range(0, len(survivors), ANTIPODAL_CHUNK):
+        if needed is not None and found >= needed:
+            break
+        block = survivors[start : start + ANTIPODAL_CHUNK]
+        ok[block] = _chunked(antipodal, poses[block], ANTIPODAL_CHUNK, padded_points, padded_normals, mask)
+        found += int(ok[block].sum())
     return ok
+
+
+class PreparedCloud(NamedTuple):
+    """A cloud as the planner's grasp sampler uses it, built once per object (`prepare_cloud`): the points
+    and normals (N, 3) float32, their padded copies and mask, the padded 5 mm collision voxels and mask,
+    and the sampler's point pairs (P, 2)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    padded_points: np.ndarray
+    padded_normals: np.ndarray
+    mask: np.ndarray
+    padded_voxels: np.ndarray
+    voxel_mask: np.ndarray
+    pairs: np.ndarray
+
+
+def prepare_cloud(
+    points: np.ndarray,
+    normals: np.ndarray,
+    rng: np.random.Generator,
+    config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+    pairs: np.ndarray | None = None,
+) -> PreparedCloud:
+    """(N, 3) points and normals -> `PreparedCloud`; pairs: `sampler_pairs` (computed from rng if None)."""
+    points = np.asarray(points, np.float32)
+    normals = np.asarray(normals, np.float32)
+    padded_points, mask, padded_normals = pad_cloud(points, _bucket(len(points)), normals)
+    voxels = voxel_downsample(points, config.collision_voxel)
+    padded_voxels, voxel_mask = pad_cloud(voxels, _bucket(len(voxels)))
+    if pairs is None:
+        pairs = sampler_pairs(points, normals, rng, config, voxels=voxels)
+    return PreparedCloud(
+        points, normals, padded_points, padded_normals, mask, padded_voxels, voxel_mask, np.asarray(pairs)
+    )
+
+
+def sample_grasp_rounds(
+    prepared: PreparedCloud,
+    n: int,
+    rng: np.random.Generator,
+    config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+    acceptance: float | None = None,
+) -> SampledRounds:
+    """`gpp.geometry.grasps.sample_grasps` without contacts: the same rounds and random draws, so the same
+    (<= n, 4, 4) hand poses for the same rng, pairs and `acceptance` (tested), checked by
+    `check_grasp_poses` (collision first, fixed shapes): about 40x faster per round than the geometry
+    sampler here. acceptance: the prior for sizing the first round (see `sample_in_rounds`)."""
+    if n <= 0 or len(prepared.pairs) == 0:
+        return SampledRounds(np.zeros((0, 4, 4)), None, 0, 0, 0)
+    return sample_in_rounds(
+        prepared.points,
+        prepared.pairs,
+        n,
+        rng,
+        config,
+        lambda poses, needed: (
+            check_grasp_poses(
+                prepared.padded_points,
+                prepared.padded_normals,
+                prepared.mask,
+                prepared.padded_voxels,
+                prepared.voxel_mask,
+                poses,
+                config.antipodal,
+                needed,
+            ),
+            None,
+        ),
+        acceptance=acceptance,
+    )
 
 
 def sample_grasp_poses(
@@ -132,64 +207,40 @@ def sample_grasp_poses(
     rng: np.random.Generator,
     pairs: np.ndarray,
     config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+    acceptance: float | None = None,
 ) -> np.ndarray:
-    """`gpp.geometry.grasps.sample_grasps` without contacts: the same rounds and random draws, so the same
-    (<= n, 4, 4) hand poses for the same rng and pairs (tested), checked by `check_grasp_poses` (collision
-    first, fixed shapes): about 40x faster per round than the geometry sampler here."""
-    points = np.asarray(points, np.float32)
-    normals = np.asarray(normals, np.float32)
-    if n <= 0 or len(pairs) == 0:
-        return np.zeros((0, 4, 4))
-    padded_points, mask, padded_normals = pad_cloud(points, _bucket(len(points)), normals)
-    voxels = voxel_downsample(points, config.collision_voxel)
-    padded_voxels, voxel_mask = pad_cloud(voxels, _bucket(len(voxels)))
-    poses, _, _ = sample_in_rounds(
-        points,
-        pairs,
-        n,
-        rng,
-        config,
-        lambda poses: (
-            check_grasp_poses(
-                padded_points, padded_normals, mask, padded_voxels, voxel_mask, poses, config.antipodal
-            ),
-            None,
-        ),
-    )
-    return poses
+    """(<= n, 4, 4) poses of `sample_grasp_rounds` on a cloud with precomputed `sampler_pairs`."""
+    return sample_grasp_rounds(
+        prepare_cloud(points, normals, rng, config, pairs), n, rng, config, acceptance
+    ).poses
 
 
 class GeometrySampler:
     """Grasp and temporary-place samplers of `gpp.geometry` with per-object caches.
 
-    Grasps: the sampler of `gpp.geometry.grasps` (`sample_grasp_poses`, antipodal pairs pre-filtered once
-    per object); fewer than n found are padded with invalid rows so shapes stay static. Places:
-    `sample_temporary_places` with the support facets computed once per object.
+    Grasps: the sampler of `gpp.geometry.grasps` (`sample_grasp_rounds`; the padded cloud, voxels and
+    point pairs prepared once per object), with each call's first round sized from the acceptance that
+    the previous call on the same object measured; fewer than n found are padded with invalid rows so
+    shapes stay static. Places: `sample_temporary_places` with the support facets computed once per object.
+    The caches are keyed by the identity of the object's point array (the planner makes one per plan), so
+    a plan's draws depend only on its seed.
     """
 
     def __init__(self, config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER) -> None:
         self.config = config
-        self._pairs = _IdentityCache()
+        self._prepared = _IdentityCache()
         self._facets = _IdentityCache()
-
-    def _antipodal_pairs(self, cloud: ObjectFrameCloud, rng: np.random.Generator) -> np.ndarray:
-        points, normals = cloud.points, cloud.normals
-        subset = np.arange(len(points))
-        if len(points) > self.config.max_pair_points:
-            subset = np.sort(rng.choice(len(points), self.config.max_pair_points, replace=False))
-        pairs = antipodal_pairs(
-            points[subset],
-            normals[subset],
-            self.config.antipodal.cos_theta,
-            self.config.antipodal.gripper.max_width,
-        )
-        return subset[pairs]
 
     def grasps(self, key: jax.Array, cloud: ObjectFrameCloud, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(key, cloud, n) -> obj_from_hand (n, 4, 4), valid (n,)."""
         rng = np.random.default_rng(_seed(key))
-        pairs = self._pairs.get(cloud.points, lambda: self._antipodal_pairs(cloud, rng))
-        found = sample_grasp_poses(cloud.points, cloud.normals, n, rng, pairs, self.config)
+        entry = self._prepared.get(
+            cloud.points, lambda: {"cloud": prepare_cloud(cloud.points, cloud.normals, rng, self.config)}
+        )
+        rounds = sample_grasp_rounds(entry["cloud"], n, rng, self.config, entry.get("acceptance"))
+        if rounds.acceptance is not None:
+            entry["acceptance"] = rounds.acceptance
+        found = rounds.poses
         poses = np.tile(np.eye(4), (n, 1, 1))
         valid = np.zeros(n, dtype=bool)
         k = min(n, len(found))

@@ -6,7 +6,15 @@ import numpy as np
 from gpp.geometry.antipodal import DEFAULT_ANTIPODAL
 from gpp.geometry.cloud import voxel_downsample
 from gpp.geometry.collision import hand_below, hand_collides, hand_collides_batch
-from gpp.geometry.grasps import antipodal_pairs, sample_grasps
+from gpp.geometry.grasps import (
+    GraspSamplerConfig,
+    antipodal_pairs,
+    blocked_pairs,
+    hand_poses_from_pairs,
+    sample_grasps,
+    sample_in_rounds,
+    sampler_pairs,
+)
 from gpp.geometry.reference import np_antipodal, np_hand_collides
 from gpp.transforms import np_pose, np_random_rotation
 
@@ -91,3 +99,107 @@ def test_sampler_on_a_cloud_without_pairs_returns_nothing():
 def test_pose_helper_is_right_handed():
     pose = pose_from_axes([1, 0, 0], [0, 1, 0], [0, 0, 0])
     assert np.allclose(pose, np.eye(4))
+
+
+def _wide_cup():
+    """A closed cylinder 86 mm across (wider than the 85 mm opening, like the benchmark's mug): its pairs
+    across the body are chords that leave the open fingers within 2.5 mm of the contacts."""
+    import trimesh
+
+    mesh = trimesh.creation.cylinder(radius=0.043, height=0.05, sections=64)
+    points, faces = trimesh.sample.sample_surface_even(mesh, 500, seed=1)
+    return points.astype(np.float32), mesh.face_normals[faces].astype(np.float32)
+
+
+def test_blocked_pairs_are_pairs_on_which_every_hand_collides():
+    points, normals = _wide_cup()
+    config = GraspSamplerConfig()
+    gripper, half_depth = config.antipodal.gripper, config.antipodal.half_extents[2]
+    pairs = antipodal_pairs(points, normals, config.antipodal.cos_theta, gripper.max_width)
+    voxels = voxel_downsample(points, config.collision_voxel)
+    blocked = blocked_pairs(points, pairs, voxels, gripper, half_depth)
+    assert 0.1 < blocked.mean() < 0.9, "the chords across the body are blocked, the caps' pairs are not"
+    rng = np.random.default_rng(0)
+    for pair in pairs[blocked][rng.choice(int(blocked.sum()), 25, replace=False)]:
+        poses = hand_poses_from_pairs(
+            points,
+            np.tile(pair, (40, 1)),
+            rng.uniform(0, 2 * np.pi, 40),
+            rng.uniform(-half_depth, half_depth, 40),
+        )
+        assert all(np_hand_collides(voxels, pose, gripper) for pose in poses)
+    free = 0
+    for pair in pairs[~blocked][:60]:
+        poses = hand_poses_from_pairs(
+            points,
+            np.tile(pair, (40, 1)),
+            rng.uniform(0, 2 * np.pi, 40),
+            rng.uniform(-half_depth, half_depth, 40),
+        )
+        free += any(not np_hand_collides(voxels, pose, gripper) for pose in poses)
+    assert free > 0
+    # points as points (no margin): no box contains a cylinder of radius > 0 around the line for every offset
+    bare = GraspSamplerConfig(collision_margin=0.0).antipodal.gripper
+    assert not blocked_pairs(points, pairs, voxels, bare, half_depth).any()
+
+
+def test_sampler_pairs_drop_the_blocked_pairs_only():
+    points, normals = _wide_cup()
+    config = GraspSamplerConfig()
+    everything = antipodal_pairs(
+        points, normals, config.antipodal.cos_theta, config.antipodal.gripper.max_width
+    )
+    kept = sampler_pairs(points, normals, np.random.default_rng(0), config)
+    unpruned = sampler_pairs(
+        points, normals, np.random.default_rng(0), GraspSamplerConfig(prune_blocked_pairs=False)
+    )
+    assert np.array_equal(unpruned, everything)
+    blocked = blocked_pairs(
+        points,
+        everything,
+        voxel_downsample(points, 0.005),
+        config.antipodal.gripper,
+        config.antipodal.half_extents[2],
+    )
+    assert np.array_equal(kept, everything[~blocked])
+
+
+def test_rounds_stop_at_the_candidate_budget_and_size_from_the_acceptance():
+    points, normals = _wide_cup()
+    pairs = antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085)
+    config = GraspSamplerConfig(max_candidates_per_grasp=8.0, max_batch=100)
+    batches = []
+
+    def reject(poses, needed):
+        batches.append(len(poses))
+        return np.zeros(len(poses), bool), None
+
+    rounds = sample_in_rounds(points, pairs, 50, np.random.default_rng(0), config, reject)
+    assert (
+        rounds.tested == 400 and sum(batches) == 400 and len(rounds.poses) == 0 and rounds.acceptance == 0.0
+    )
+    assert max(batches) <= 100
+
+    def every_fourth(poses, needed):
+        return np.arange(len(poses)) % 4 == 3, None
+
+    rounds = sample_in_rounds(points, pairs, 10, np.random.default_rng(0), GraspSamplerConfig(), every_fourth)
+    # first round: ceil(1.3 * 10 / 0.25) = 52 -> 64 candidates; the 10th accepted is candidate 39
+    assert rounds.tested == 64 and len(rounds.poses) == 10 and rounds.looked == 40 and rounds.passed == 10
+    batches.clear()
+    sample_in_rounds(
+        points, pairs, 100, np.random.default_rng(0), GraspSamplerConfig(), reject, acceptance=0.5
+    )
+    assert batches[0] == 260, "the first round is sized from the acceptance given"
+
+
+def test_sampler_on_a_cup_as_wide_as_the_opening():
+    points, normals = _wide_cup()
+    samples = sample_grasps(points, normals, 20, 3)
+    assert len(samples.world_from_hand) > 0
+    assert samples.candidates_tested <= 32 * 20
+    gripper = GraspSamplerConfig().antipodal.gripper
+    voxels = voxel_downsample(points, 0.005)
+    for pose in samples.world_from_hand:
+        assert np_antipodal(points, normals, pose)[0]
+        assert not np_hand_collides(voxels, pose, gripper)

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import jax
 import numpy as np
 import trimesh
 
-from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, antipodal_pairs, sample_grasps
-from gpp.planning.components import sample_grasp_poses
+from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, antipodal_pairs, sample_grasps, sampler_pairs
+from gpp.planning.components import GeometrySampler, prepare_cloud, sample_grasp_poses, sample_grasp_rounds
+from gpp.planning.regrasp import ObjectFrameCloud
 
 
 def test_fast_grasp_sampler_draws_the_geometry_samplers_grasps():
@@ -19,3 +21,46 @@ def test_fast_grasp_sampler_draws_the_geometry_samplers_grasps():
     ours = sample_grasp_poses(points, normals, 40, np.random.default_rng(3), pairs, config)
     assert len(reference.world_from_hand) == 40
     np.testing.assert_allclose(ours, reference.world_from_hand, atol=1e-12)
+
+
+def _cup():
+    mesh = trimesh.creation.cylinder(radius=0.043, height=0.05, sections=64)  # wider than the opening
+    points, faces = trimesh.sample.sample_surface_even(mesh, 500, seed=1)
+    return points.astype(np.float32), mesh.face_normals[faces].astype(np.float32)
+
+
+def test_early_stopping_check_keeps_the_same_grasps_over_several_rounds():
+    points, normals = _cup()
+    config = DEFAULT_GRASP_SAMPLER
+    # unpruned pairs: most are blocked chords, so the acceptance is low and the sampler needs several rounds
+    pairs = antipodal_pairs(points, normals, config.antipodal.cos_theta, config.antipodal.gripper.max_width)
+    assert len(sampler_pairs(points, normals, np.random.default_rng(0), config)) < len(pairs)
+    for acceptance in (None, 0.05, 0.9):
+        reference = sample_grasps(points, normals, 60, np.random.default_rng(5), config, pairs=pairs)
+        rounds = sample_grasp_rounds(
+            prepare_cloud(points, normals, np.random.default_rng(0), config, pairs),
+            60,
+            np.random.default_rng(5),
+            config,
+            acceptance,
+        )
+        if acceptance is None:
+            assert reference.candidates_tested > 312, "more than the first round: ceil(1.3 * 60 / 0.25)"
+            assert reference.candidates_tested == rounds.tested
+            np.testing.assert_allclose(rounds.poses, reference.world_from_hand, atol=1e-12)
+        assert 0 < len(rounds.poses) <= 60
+
+
+def test_planner_sampler_is_seeded_and_remembers_the_acceptance():
+    points, normals = _cup()
+    ones = np.ones(len(points), np.float32)
+    cloud = ObjectFrameCloud(points, normals, ones, ones)
+    first, second = GeometrySampler(), GeometrySampler()
+    keys = jax.random.split(jax.random.key(0), 3)
+    for key in keys:
+        poses_a, valid_a = first.grasps(key, cloud, 30)
+        poses_b, valid_b = second.grasps(key, cloud, 30)
+        assert np.array_equal(poses_a, poses_b) and np.array_equal(valid_a, valid_b)
+        assert valid_a.any()
+    entry = first._prepared.get(cloud.points, dict)
+    assert 0.0 < entry["acceptance"] < 0.5
