@@ -47,6 +47,8 @@ class Args:
     seed: int = 0
     quick: bool = False
     """Small sizes for a smoke run (1 object, 3 iterations, 100 grasps, M = 8)."""
+    rejections: int = 8192
+    """Candidates per object for the table of which check rejects the sampler's candidates (0: skip)."""
 
 
 def main(args: Args) -> None:
@@ -56,7 +58,7 @@ def main(args: Args) -> None:
     from rich.table import Table
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
-    from gpp.planning.benchmark import benchmark_object, run_benchmark
+    from gpp.planning.benchmark import benchmark_object, run_benchmark, sampler_rejections
     from gpp.planning.regrasp import PlannerConfig
 
     if args.quick:
@@ -73,6 +75,12 @@ def main(args: Args) -> None:
         motion_planning=args.motion,
         feasibility=args.feasibility,
     )
+    names = [args.categories[i % len(args.categories)] for i in range(args.objects)]
+    rejections = []
+    if args.rejections > 0:
+        with console.status("counting the sampler's rejections"):
+            rejections = sampler_rejections(objects, names, args.rejections, args.seed)
+        print_rejections(console, rejections)
     began = time.perf_counter()
     with console.status("planning") as status:
         rows = run_benchmark(
@@ -139,10 +147,56 @@ def main(args: Args) -> None:
         "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()},
         "wall_s": time.perf_counter() - began,
         "rows": rows,
+        "sampler_rejections": rejections,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1))
     console.print(f"-> {args.out}")
+
+
+def print_rejections(console, rows) -> None:
+    """The sampler's per-check rejection table (fractions of the candidates; hits are not exclusive)."""
+    from rich.table import Table
+
+    table = Table(
+        title="grasp sampler: which check rejects the candidates (fractions; margin = 2.5 mm boxes)"
+    )
+    for column in (
+        "object",
+        "extent [mm]",
+        "pairs",
+        "not antipodal",
+        "left finger",
+        "right finger",
+        "palm",
+        "fingers only",
+        "left finger (margin 0)",
+        "palm (margin 0)",
+        "accepted",
+        "accepted (margin 0)",
+    ):
+        table.add_column(column, justify="right")
+    for row in rows:
+        n = row["candidates"]
+
+        def f(key, row=row, n=n):
+            return f"{row.get(key, 0.0) / n:.4f}"
+
+        table.add_row(
+            row["object"],
+            " x ".join(f"{1000 * e:.0f}" for e in row["extent_m"]),
+            f"{row['pairs']:.0f}" + (" pruned" if row["pruned"] else " all"),
+            f("not_antipodal"),
+            f("hits_left"),
+            f("hits_right"),
+            f("hits_palm"),
+            f("fingers_only_rejected"),
+            f("hits_left_margin0"),
+            f("hits_palm_margin0"),
+            f("accepted"),
+            f("accepted_margin0"),
+        )
+    console.print(table)
 
 
 if __name__ == "__main__":

@@ -370,3 +370,73 @@ def sample_in_rounds(
         kept += len(keep)
     poses = np.concatenate(kept_poses) if kept_poses else np.zeros((0, 4, 4))
     return SampledRounds(poses, np.concatenate(kept_data) if kept_data else None, drawn, looked, passed)
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _antipodal_only(points, normals, mask, poses, config: AntipodalConfig):
+    return jax.vmap(lambda pose: antipodal_test(points, normals, mask, pose, config).antipodal)(poses)
+
+
+def rejection_counts(
+    points: np.ndarray,
+    normals: np.ndarray,
+    n_candidates: int,
+    rng: np.random.Generator | int,
+    config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
+    prune: bool = False,
+    chunk: int = 512,
+) -> dict[str, float]:
+    """Why the sampler rejects candidates on one cloud: draw `n_candidates` hands as the sampler does (on
+    `sampler_pairs`, pruned only if `prune`) and count, over all of them, how many fail the antipodal
+    re-check and how many hit the collision voxels with each box (left finger, right finger, palm), with
+    the sampler's grown boxes and with the bare ones (margin 0); plus how many pass both checks
+    (`accepted`, margin as configured; `accepted_margin0`). Counts of hits are not exclusive.
+
+    points, normals: (N, 3) [m]. Returns {name: count} with "candidates" and "pairs" (pairs drawn from).
+    """
+    rng = np.random.default_rng(rng)
+    points = np.asarray(points, np.float32)
+    normals = np.asarray(normals, np.float32)
+    pairs = sampler_pairs(points, normals, rng, dataclasses.replace(config, prune_blocked_pairs=prune))
+    out = {"pairs": float(len(pairs)), "candidates": float(n_candidates)}
+    if not len(pairs) or n_candidates <= 0:
+        return out
+    half_depth = config.antipodal.half_extents[2]
+    chosen = pairs[rng.integers(0, len(pairs), n_candidates)]
+    poses = hand_poses_from_pairs(
+        points,
+        chosen,
+        rng.uniform(0.0, 2.0 * np.pi, n_candidates),
+        rng.uniform(-half_depth, half_depth, n_candidates),
+    )
+    padded_points, mask, padded_normals = pad_cloud(points, _bucket(len(points)), normals)
+    antipodal = np.zeros(n_candidates, bool)
+    for start in range(0, n_candidates, chunk):
+        block = np.tile(np.eye(4, dtype=np.float32), (chunk, 1, 1))
+        part = poses[start : start + chunk]
+        block[: len(part)] = part
+        ok = _antipodal_only(padded_points, padded_normals, mask, block, config.antipodal)
+        antipodal[start : start + len(part)] = np.asarray(ok)[: len(part)]
+    voxels = voxel_downsample(points, config.collision_voxel).astype(np.float64)
+    grown = config.antipodal.gripper.collision_boxes()
+    bare = GripperConfig.collision_boxes(config.antipodal.gripper)
+    hits = {
+        f"{name}{suffix}": np.zeros(n_candidates, bool)
+        for name in ("left", "right", "palm")
+        for suffix in ("", "_margin0")
+    }
+    for start in range(0, n_candidates, chunk):
+        part = poses[start : start + chunk]
+        local = np.einsum("bvk,bkj->bvj", voxels[None, :, :] - part[:, None, :3, 3], part[:, :3, :3])
+        for boxes, suffix in ((grown, ""), (bare, "_margin0")):
+            for (lo, hi), name in zip(boxes, ("left", "right", "palm"), strict=True):
+                inside = np.all((local >= lo) & (local <= hi), axis=-1).any(axis=1)
+                hits[f"{name}{suffix}"][start : start + len(part)] = inside
+    collides = hits["left"] | hits["right"] | hits["palm"]
+    collides0 = hits["left_margin0"] | hits["right_margin0"] | hits["palm_margin0"]
+    out["not_antipodal"] = float((~antipodal).sum())
+    out.update({f"hits_{k}": float(v.sum()) for k, v in hits.items()})
+    out["fingers_only_rejected"] = float((antipodal & (hits["left"] | hits["right"]) & ~hits["palm"]).sum())
+    out["accepted"] = float((antipodal & ~collides).sum())
+    out["accepted_margin0"] = float((antipodal & ~collides0).sum())
+    return out

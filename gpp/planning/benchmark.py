@@ -194,3 +194,23 @@ def run_benchmark(
             )
         rows.append(row)
     return rows
+
+
+def sampler_rejections(
+    objects: list[ObjectToPlan], names: list[str], n_candidates: int = 8192, seed: int = 0
+) -> list[dict[str, Any]]:
+    """Per object: `gpp.geometry.grasps.rejection_counts` of the default sampler on its object-frame cloud,
+    on all antipodal pairs and on the pairs left after dropping the blocked ones (what the sampler draws
+    from), `n_candidates` candidates each."""
+    from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, rejection_counts
+
+    rows = []
+    for name, obj in zip(names, objects, strict=True):
+        cloud = obj.in_object_frame()
+        extent = cloud.points.max(axis=0) - cloud.points.min(axis=0)
+        for prune in (False, True):
+            counts = rejection_counts(
+                cloud.points, cloud.normals, n_candidates, seed, DEFAULT_GRASP_SAMPLER, prune=prune
+            )
+            rows.append({"object": name, "extent_m": extent.tolist(), "pruned": prune, **counts})
+    return rows

@@ -61,6 +61,13 @@ _SAMPLE_SHAPES = jax.jit(sample_shapes, static_argnames=("config",))
 
 COLLISION_CHUNK = 1024  # candidate poses per hand-collision call (one compiled shape)
 ANTIPODAL_CHUNK = 256  # collision-free candidates per antipodal call (one compiled shape)
+FUSED_CHUNK = 4096  # candidate poses per fused collision + antipodal call (accelerators)
+
+
+def fused_checks_by_default() -> bool:
+    """True on accelerators: test every candidate in one fused call per chunk (few launches and host
+    syncs); on the CPU two stages (collision, then antipodal on the survivors only) do less arithmetic."""
+    return jax.default_backend() != "cpu"
 
 
 @functools.partial(jax.jit, static_argnames=("gripper",))
@@ -74,6 +81,17 @@ def _antipodal_ok(points, normals, mask, poses, config: AntipodalConfig):
     """(B,) antipodal on the cloud (`antipodal_test(...).antipodal`, without the contact indices, which
     the planner does not use and which cost ~10x the test itself when computed)."""
     return jax.vmap(lambda pose: antipodal_test(points, normals, mask, pose, config).antipodal)(poses)
+
+
+@functools.partial(jax.jit, static_argnames=("config",))
+def _fused_ok(points, normals, mask, voxels, voxel_mask, poses, config: AntipodalConfig):
+    """(B,) antipodal and collision-free, both tests on every pose in one call."""
+
+    def one(pose):
+        free = ~hand_collides(voxels, voxel_mask, pose, config.gripper)
+        return free & antipodal_test(points, normals, mask, pose, config).antipodal
+
+    return jax.vmap(one)(poses)
 
 
 def _bucket(n: int) -> int:
@@ -101,14 +119,19 @@ def check_grasp_poses(
     poses: np.ndarray,
     config: AntipodalConfig,
     needed: int | None = None,
+    fused: bool = False,
 ) -> np.ndarray:
     """(B, 4, 4) candidate hand poses -> (B,) bool antipodal and collision-free, the check of
-    `gpp.geometry.grasps.check_grasps` in two stages: the hand-collision test (about 15x cheaper) on every
+    `gpp.geometry.grasps.check_grasps` in two stages: the hand-collision test (about 10x cheaper) on every
     candidate, then the antipodal test on the collision-free ones in candidate order, stopping once
     `needed` have passed (later candidates are answered False; None: test all). Same answers as testing
     both on every candidate up to the `needed`-th accepted one; fixed chunk shapes, so each kernel
-    compiles once."""
+    compiles once. fused: both tests on every candidate in calls of `FUSED_CHUNK` (accelerators)."""
     poses = np.asarray(poses, np.float32)
+    if fused:
+        fn = functools.partial(_fused_ok, config=config)
+        args = (padded_points, padded_normals, mask, padded_voxels, voxel_mask)
+        return _chunked(fn, poses, FUSED_CHUNK, *args)
     free = ~_chunked(
         functools.partial(_hand_hits, gripper=config.gripper),
         poses,
@@ -170,11 +193,14 @@ def sample_grasp_rounds(
     rng: np.random.Generator,
     config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
     acceptance: float | None = None,
+    fused: bool | None = None,
 ) -> SampledRounds:
     """`gpp.geometry.grasps.sample_grasps` without contacts: the same rounds and random draws, so the same
     (<= n, 4, 4) hand poses for the same rng, pairs and `acceptance` (tested), checked by
     `check_grasp_poses` (collision first, fixed shapes): about 40x faster per round than the geometry
-    sampler here. acceptance: the prior for sizing the first round (see `sample_in_rounds`)."""
+    sampler here. acceptance: the prior for sizing the first round (see `sample_in_rounds`); fused:
+    `check_grasp_poses`'s mode (None: `fused_checks_by_default()`); both modes keep the same grasps."""
+    fused = fused_checks_by_default() if fused is None else fused
     if n <= 0 or len(prepared.pairs) == 0:
         return SampledRounds(np.zeros((0, 4, 4)), None, 0, 0, 0)
     return sample_in_rounds(
@@ -193,6 +219,7 @@ def sample_grasp_rounds(
                 poses,
                 config.antipodal,
                 needed,
+                fused,
             ),
             None,
         ),

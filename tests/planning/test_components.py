@@ -64,3 +64,18 @@ def test_planner_sampler_is_seeded_and_remembers_the_acceptance():
         assert valid_a.any()
     entry = first._prepared.get(cloud.points, dict)
     assert 0.0 < entry["acceptance"] < 0.5
+
+
+def test_fused_and_two_stage_checks_keep_the_same_grasps():
+    points, normals = _cup()
+    config = DEFAULT_GRASP_SAMPLER
+    prepared = prepare_cloud(points, normals, np.random.default_rng(0), config)
+    two_stage = sample_grasp_rounds(prepared, 50, np.random.default_rng(2), config, fused=False)
+    fused = sample_grasp_rounds(prepared, 50, np.random.default_rng(2), config, fused=True)
+    assert len(two_stage.poses) == 50
+    np.testing.assert_allclose(fused.poses, two_stage.poses, atol=1e-12)
+    assert (fused.tested, fused.looked, fused.passed) == (
+        two_stage.tested,
+        two_stage.looked,
+        two_stage.passed,
+    )
