@@ -155,8 +155,8 @@ def main(args: Args) -> None:
     # the shipped sampler grows the finger boxes by half a 5 mm voxel, which admits only a few grasps on
     # this mug (2 of 500 asked for: it is 86 mm across, wider than the 85 mm opening, so its pairs are
     # chords whose contacts lie within 2.5 mm of the open fingers); cost throughput needs G grasps on one
-    # cloud, so the bench samples without the margin and without the per-call candidate budget
-    sampler = GraspSamplerConfig(collision_margin=0.0, max_candidates_per_grasp=1e9)
+    # cloud, so the bench samples without the margin
+    sampler = GraspSamplerConfig(collision_margin=0.0)
     grasps = sample_grasps(points, normals, args.grasps, args.seed, sampler).world_from_hand
     if len(grasps) < args.grasps:
         raise SystemExit(f"the cloud admitted only {len(grasps)} grasps")

@@ -10,10 +10,10 @@ voxel (`SamplerGripper`), so a hand is rejected when it comes within 2.5 mm of a
 fingers are checked at the full 85 mm opening.
 
 Ours, for speed (same distribution of accepted grasps): pairs that no roll and no offset can make
-collision-free are dropped once per cloud (`blocked_pairs`, an exact test), and each call tests at most
-`max_candidates_per_grasp * n` candidates, in rounds sized from the measured acceptance (which callers
-may carry over from earlier calls on the same cloud). Pose maths and bookkeeping are host NumPy; the
-checks run as jitted, vmapped batches.
+collision-free are dropped once per cloud (`blocked_pairs`, an exact test); rounds are sized from the
+measured acceptance (which callers may carry over from earlier calls on the same cloud); a caller may cap
+a call's candidates (the planner does once an object has one iteration's worth of grasps). Pose maths
+and bookkeeping are host NumPy; the checks run as jitted, vmapped batches.
 """
 
 from __future__ import annotations
@@ -66,10 +66,11 @@ class GraspSamplerConfig:
     initial_acceptance: float = 0.25  # assumed fraction of candidates kept, before one round measures it
     max_batch: int = 16384  # candidate poses checked per round at most
     max_rounds: int = 8  # give up after this many rounds (returns fewer grasps)
-    # Candidates tested per call at most, per grasp asked for (500 -> 16,000: one full round). Objects whose
-    # acceptance is below ~1/32 return fewer than n grasps per call instead of testing up to
-    # max_rounds * max_batch (131,072) candidates; the reference code tests n candidates per iteration
-    # and keeps the survivors. Ours.
+    # The planner's later calls on an object (once it has n grasps from earlier ones) test at most this
+    # many candidates per grasp asked for (500 -> 16,000: one full round) instead of up to
+    # max_rounds * max_batch (131,072): an object whose acceptance is below ~1/32 then adds fewer than n
+    # grasps per iteration. (The reference code tests n candidates per iteration and keeps the
+    # survivors.) Ours; `sample_grasps` and first calls are not capped.
     max_candidates_per_grasp: float = 32.0
     prune_blocked_pairs: bool = True  # drop pairs that cannot give a collision-free hand (exact); ours
 
@@ -110,21 +111,44 @@ def antipodal_pairs(
     chunk: int = 256,
 ) -> np.ndarray:
     """Host: (P, 2) int pairs (i, j) with (p_i - p_j)/|.| . n_i >= cos_theta, -(...) . n_j >= cos_theta and
-    |p_i - p_j| < max_width. Both orders appear, as in the reference code."""
-    points = np.asarray(points, np.float64)
-    normals = np.asarray(normals, np.float64)
+    |p_i - p_j| < max_width, in row-major (i, j) order. Both orders appear, as in the reference code.
+
+    A matrix pre-filter (p . n products and the Gram matrix of the points, squared cone tests, slightly
+    relaxed for rounding) finds the candidates; each is then re-tested with the direct formulas, so the
+    result is exactly that of the per-pair test (`test_antipodal_pairs_match_brute_force`), 3-5x faster.
+    """
+    points = np.asarray(points, np.float64).reshape(-1, 3)
+    normals = np.asarray(normals, np.float64).reshape(-1, 3)
+    if not len(points):
+        return np.zeros((0, 2), np.int64)
+    c2 = max(cos_theta, 0.0) ** 2
+    slack = 1e-12  # m^2: the matrix products' rounding (~1e-17 here) is far below this
+    dots = points @ normals.T  # dots[a, b] = p_a . n_b
+    own = np.diagonal(dots).copy()
+    square = np.einsum("nk,nk->n", points, points)
     out = []
-    for start in range(0, len(points), chunk):
-        p_i, n_i = points[start : start + chunk], normals[start : start + chunk]
-        line = p_i[:, None, :] - points[None, :, :]  # (c, N, 3) from j to i
-        length = np.linalg.norm(line, axis=-1)
+    for begin in range(0, len(points), chunk):
+        rows = slice(begin, begin + chunk)
+        along_i = own[rows, None] - dots[:, rows].T  # (p_i - p_j) . n_i, (c, N)
+        along_j = own[None, :] - dots[rows, :]  # -(p_i - p_j) . n_j
+        length2 = square[rows, None] + square[None, :] - 2.0 * (points[rows] @ points.T)
+        candidate = (
+            (length2 < max_width * max_width + slack)
+            & (along_i >= -slack)
+            & (along_j >= -slack)
+            & (along_i * along_i >= c2 * length2 - slack)
+            & (along_j * along_j >= c2 * length2 - slack)
+        )
+        i, j = np.nonzero(candidate)
+        i = i + begin
+        line = points[i] - points[j]
+        length = np.linalg.norm(line, axis=1)
         safe = np.where(length > 0, length, 1.0)
-        cos_i = np.einsum("cnk,ck->cn", line, n_i) / safe
-        cos_j = -np.einsum("cnk,nk->cn", line, normals) / safe
+        cos_i = np.einsum("pk,pk->p", line, normals[i]) / safe
+        cos_j = -np.einsum("pk,pk->p", line, normals[j]) / safe
         ok = (length > 0) & (length < max_width) & (cos_i >= cos_theta) & (cos_j >= cos_theta)
-        i, j = np.nonzero(ok)
-        out.append(np.stack([i + start, j], axis=1))
-    return np.concatenate(out, axis=0) if out else np.zeros((0, 2), np.int64)
+        out.append(np.stack([i[ok], j[ok]], axis=1))
+    return np.concatenate(out, axis=0)
 
 
 def blocked_pairs(
@@ -285,8 +309,7 @@ def sample_grasps(
 
     points, normals: (N, 3) [m], outward unit normals, any frame (poses come back in it); rng: numpy
     Generator or seed; pairs: precomputed `sampler_pairs` (reused across planner iterations).
-    Returns fewer than n grasps when the cloud admits few (`config.max_candidates_per_grasp` * n
-    candidates tested, at most `config.max_rounds` rounds).
+    Returns fewer than n grasps when the cloud admits few (after `config.max_rounds` rounds).
     """
     rng = np.random.default_rng(rng)
     points = np.asarray(points, np.float32)
@@ -329,11 +352,12 @@ def sample_in_rounds(
     config: GraspSamplerConfig,
     check: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray | None]],
     acceptance: float | None = None,
+    max_candidates: int | None = None,
 ) -> SampledRounds:
     """The sampler's rounds: draw hands on random `pairs` (a random roll about the closing axis and depth
     each) and keep, in candidate order, those that `check(poses (B, 4, 4), needed) -> (ok (B,) bool,
-    per-pose data (B, ...) or None)` accepts, until n are kept, `config.max_candidates_per_grasp * n`
-    candidates are drawn or `config.max_rounds` rounds are done.
+    per-pose data (B, ...) or None)` accepts, until n are kept, `max_candidates` candidates are drawn
+    (None: no cap) or `config.max_rounds` rounds are done.
 
     `check` must answer every candidate up to its `needed`-th accepted one (later ones may be left False:
     they are never kept), so a check may stop early. Each round is sized from the acceptance measured so
@@ -344,7 +368,7 @@ def sample_in_rounds(
     samplers with different checks that agree draw the same hands.
     """
     half_depth = config.antipodal.half_extents[2]
-    budget = max(64, int(np.ceil(config.max_candidates_per_grasp * n)))
+    budget = config.max_rounds * config.max_batch if max_candidates is None else max(64, int(max_candidates))
     prior = config.initial_acceptance if acceptance is None else float(acceptance)
     kept_poses, kept_data = [], []
     drawn = looked = passed = kept = 0

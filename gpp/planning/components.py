@@ -194,12 +194,14 @@ def sample_grasp_rounds(
     config: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
     acceptance: float | None = None,
     fused: bool | None = None,
+    max_candidates: int | None = None,
 ) -> SampledRounds:
     """`gpp.geometry.grasps.sample_grasps` without contacts: the same rounds and random draws, so the same
     (<= n, 4, 4) hand poses for the same rng, pairs and `acceptance` (tested), checked by
     `check_grasp_poses` (collision first, fixed shapes): about 40x faster per round than the geometry
-    sampler here. acceptance: the prior for sizing the first round (see `sample_in_rounds`); fused:
-    `check_grasp_poses`'s mode (None: `fused_checks_by_default()`); both modes keep the same grasps."""
+    sampler here. acceptance: the prior for sizing the first round, max_candidates: the call's cap (see
+    `sample_in_rounds`); fused: `check_grasp_poses`'s mode (None: `fused_checks_by_default()`); both
+    modes keep the same grasps."""
     fused = fused_checks_by_default() if fused is None else fused
     if n <= 0 or len(prepared.pairs) == 0:
         return SampledRounds(np.zeros((0, 4, 4)), None, 0, 0, 0)
@@ -224,6 +226,7 @@ def sample_grasp_rounds(
             None,
         ),
         acceptance=acceptance,
+        max_candidates=max_candidates,
     )
 
 
@@ -247,7 +250,9 @@ class GeometrySampler:
 
     Grasps: the sampler of `gpp.geometry.grasps` (`sample_grasp_rounds`; the padded cloud, voxels and
     point pairs prepared once per object), with each call's first round sized from the acceptance that
-    the previous call on the same object measured; fewer than n found are padded with invalid rows so
+    the previous call on the same object measured, and, once the object has n grasps from earlier calls,
+    at most `config.max_candidates_per_grasp * n` candidates per call (the first grasps decide whether a
+    plan exists; later ones only refine its cost); fewer than n found are padded with invalid rows so
     shapes stay static. Places: `sample_temporary_places` with the support facets computed once per object.
     The caches are keyed by the identity of the object's point array (the planner makes one per plan), so
     a plan's draws depend only on its seed.
@@ -264,9 +269,16 @@ class GeometrySampler:
         entry = self._prepared.get(
             cloud.points, lambda: {"cloud": prepare_cloud(cloud.points, cloud.normals, rng, self.config)}
         )
-        rounds = sample_grasp_rounds(entry["cloud"], n, rng, self.config, entry.get("acceptance"))
+        found_before = entry.get("found", 0)
+        cap = None
+        if found_before >= n:
+            cap = int(np.ceil(self.config.max_candidates_per_grasp * n))
+        rounds = sample_grasp_rounds(
+            entry["cloud"], n, rng, self.config, entry.get("acceptance"), max_candidates=cap
+        )
         if rounds.acceptance is not None:
             entry["acceptance"] = rounds.acceptance
+        entry["found"] = found_before + len(rounds.poses)
         found = rounds.poses
         poses = np.tile(np.eye(4), (n, 1, 1))
         valid = np.zeros(n, dtype=bool)

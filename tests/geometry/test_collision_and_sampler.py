@@ -167,18 +167,21 @@ def test_sampler_pairs_drop_the_blocked_pairs_only():
 def test_rounds_stop_at_the_candidate_budget_and_size_from_the_acceptance():
     points, normals = _wide_cup()
     pairs = antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085)
-    config = GraspSamplerConfig(max_candidates_per_grasp=8.0, max_batch=100)
+    config = GraspSamplerConfig(max_batch=100)
     batches = []
 
     def reject(poses, needed):
         batches.append(len(poses))
         return np.zeros(len(poses), bool), None
 
+    rounds = sample_in_rounds(points, pairs, 50, np.random.default_rng(0), config, reject, max_candidates=250)
+    assert rounds.tested == 250 and sum(batches) == 250 and len(rounds.poses) == 0
+    assert rounds.acceptance == 0.0 and max(batches) <= 100
+    batches.clear()
     rounds = sample_in_rounds(points, pairs, 50, np.random.default_rng(0), config, reject)
-    assert (
-        rounds.tested == 400 and sum(batches) == 400 and len(rounds.poses) == 0 and rounds.acceptance == 0.0
+    assert len(batches) == config.max_rounds and rounds.tested == config.max_rounds * 100, (
+        "uncapped: all rounds"
     )
-    assert max(batches) <= 100
 
     def every_fourth(poses, needed):
         return np.arange(len(poses)) % 4 == 3, None
@@ -196,10 +199,27 @@ def test_rounds_stop_at_the_candidate_budget_and_size_from_the_acceptance():
 def test_sampler_on_a_cup_as_wide_as_the_opening():
     points, normals = _wide_cup()
     samples = sample_grasps(points, normals, 20, 3)
-    assert len(samples.world_from_hand) > 0
-    assert samples.candidates_tested <= 32 * 20
+    assert len(samples.world_from_hand) == 20
     gripper = GraspSamplerConfig().antipodal.gripper
     voxels = voxel_downsample(points, 0.005)
     for pose in samples.world_from_hand:
         assert np_antipodal(points, normals, pose)[0]
         assert not np_hand_collides(voxels, pose, gripper)
+
+
+def test_antipodal_pairs_match_the_direct_test_on_noisy_clouds_with_duplicates():
+    rng = np.random.default_rng(4)
+    points = rng.normal(0.0, 0.03, (160, 3))
+    points[150:] = points[:10]  # duplicated points: zero-length lines are never pairs
+    normals = points / np.linalg.norm(points, axis=1, keepdims=True) + rng.normal(0.0, 0.2, (160, 3))
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    cos_theta = np.cos(np.radians(25.0))
+    got = antipodal_pairs(points, normals, cos_theta, 0.085, chunk=64)
+    line = points[:, None, :] - points[None, :, :]
+    length = np.linalg.norm(line, axis=-1)
+    safe = np.where(length > 0, length, 1.0)
+    cos_i = np.einsum("ijk,ik->ij", line, normals) / safe
+    cos_j = -np.einsum("ijk,jk->ij", line, normals) / safe
+    want = np.argwhere((length > 0) & (length < 0.085) & (cos_i >= cos_theta) & (cos_j >= cos_theta))
+    assert len(want) > 50
+    assert np.array_equal(got, want)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import numpy as np
 import trimesh
@@ -63,7 +65,19 @@ def test_planner_sampler_is_seeded_and_remembers_the_acceptance():
         assert np.array_equal(poses_a, poses_b) and np.array_equal(valid_a, valid_b)
         assert valid_a.any()
     entry = first._prepared.get(cloud.points, dict)
-    assert 0.0 < entry["acceptance"] < 0.5
+    assert 0.0 < entry["acceptance"] < 0.5 and entry["found"] == 90
+
+
+def test_planner_sampler_caps_the_calls_after_the_first_n_grasps():
+    points, normals = _cup()
+    ones = np.ones(len(points), np.float32)
+    cloud = ObjectFrameCloud(points, normals, ones, ones)
+    sampler = GeometrySampler(dataclasses.replace(DEFAULT_GRASP_SAMPLER, max_candidates_per_grasp=1.0))
+    keys = jax.random.split(jax.random.key(1), 2)
+    _, first = sampler.grasps(keys[0], cloud, 30)
+    _, second = sampler.grasps(keys[1], cloud, 30)
+    assert first.sum() == 30, "the first call is not capped"
+    assert 0 < second.sum() < 30, "then at most 64 candidates (the floor): fewer than 30 pass"
 
 
 def test_fused_and_two_stage_checks_keep_the_same_grasps():
