@@ -111,44 +111,21 @@ def antipodal_pairs(
     chunk: int = 256,
 ) -> np.ndarray:
     """Host: (P, 2) int pairs (i, j) with (p_i - p_j)/|.| . n_i >= cos_theta, -(...) . n_j >= cos_theta and
-    |p_i - p_j| < max_width, in row-major (i, j) order. Both orders appear, as in the reference code.
-
-    A matrix pre-filter (p . n products and the Gram matrix of the points, squared cone tests, slightly
-    relaxed for rounding) finds the candidates; each is then re-tested with the direct formulas, so the
-    result is exactly that of the per-pair test (`test_antipodal_pairs_match_brute_force`), 3-5x faster.
-    """
-    points = np.asarray(points, np.float64).reshape(-1, 3)
-    normals = np.asarray(normals, np.float64).reshape(-1, 3)
-    if not len(points):
-        return np.zeros((0, 2), np.int64)
-    c2 = max(cos_theta, 0.0) ** 2
-    slack = 1e-12  # m^2: the matrix products' rounding (~1e-17 here) is far below this
-    dots = points @ normals.T  # dots[a, b] = p_a . n_b
-    own = np.diagonal(dots).copy()
-    square = np.einsum("nk,nk->n", points, points)
+    |p_i - p_j| < max_width. Both orders appear, as in the reference code."""
+    points = np.asarray(points, np.float64)
+    normals = np.asarray(normals, np.float64)
     out = []
-    for begin in range(0, len(points), chunk):
-        rows = slice(begin, begin + chunk)
-        along_i = own[rows, None] - dots[:, rows].T  # (p_i - p_j) . n_i, (c, N)
-        along_j = own[None, :] - dots[rows, :]  # -(p_i - p_j) . n_j
-        length2 = square[rows, None] + square[None, :] - 2.0 * (points[rows] @ points.T)
-        candidate = (
-            (length2 < max_width * max_width + slack)
-            & (along_i >= -slack)
-            & (along_j >= -slack)
-            & (along_i * along_i >= c2 * length2 - slack)
-            & (along_j * along_j >= c2 * length2 - slack)
-        )
-        i, j = np.nonzero(candidate)
-        i = i + begin
-        line = points[i] - points[j]
-        length = np.linalg.norm(line, axis=1)
+    for start in range(0, len(points), chunk):
+        p_i, n_i = points[start : start + chunk], normals[start : start + chunk]
+        line = p_i[:, None, :] - points[None, :, :]  # (c, N, 3) from j to i
+        length = np.linalg.norm(line, axis=-1)
         safe = np.where(length > 0, length, 1.0)
-        cos_i = np.einsum("pk,pk->p", line, normals[i]) / safe
-        cos_j = -np.einsum("pk,pk->p", line, normals[j]) / safe
+        cos_i = np.einsum("cnk,ck->cn", line, n_i) / safe
+        cos_j = -np.einsum("cnk,nk->cn", line, normals) / safe
         ok = (length > 0) & (length < max_width) & (cos_i >= cos_theta) & (cos_j >= cos_theta)
-        out.append(np.stack([i[ok], j[ok]], axis=1))
-    return np.concatenate(out, axis=0)
+        i, j = np.nonzero(ok)
+        out.append(np.stack([i + start, j], axis=1))
+    return np.concatenate(out, axis=0) if out else np.zeros((0, 2), np.int64)
 
 
 def blocked_pairs(
