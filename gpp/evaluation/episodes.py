@@ -317,7 +317,8 @@ class RunOptions:
 
     batch: episodes stepped in lockstep. workers: planner threads (None: min(batch, CPU cores)).
     png_dir: write each cycle's regrasp plan picture there. physics_backend: "auto" (C MuJoCo: each episode
-    has its own model, so MJX would recompile per episode), "mjx" or "mujoco". sensor_backend: gpp.sensor.camera backend.
+    has its own model, so MJX would recompile per episode), "mjx" or "mujoco". sensor_backend:
+    gpp.sensor.camera backend.
     """
 
     batch: int = 4
