@@ -239,6 +239,16 @@ def hand_poses_from_pairs(
     return poses
 
 
+def draw_hands(
+    points: np.ndarray, pairs: np.ndarray, batch: int, rng: np.random.Generator, half_depth: float
+) -> np.ndarray:
+    """The sampler's random hands: (batch, 4, 4) poses on pairs drawn uniformly from `pairs` (P, 2), each
+    rolled U(0, 2 pi) about its closing axis and offset U(-half_depth, half_depth) [m] along its z axis."""
+    chosen = pairs[rng.integers(0, len(pairs), batch)]
+    angles = rng.uniform(0.0, 2.0 * np.pi, batch)
+    return hand_poses_from_pairs(points, chosen, angles, rng.uniform(-half_depth, half_depth, batch))
+
+
 @functools.partial(jax.jit, static_argnames=("config",))
 def _check(points, normals, mask, voxels, voxel_mask, poses, config: AntipodalConfig):
     def one(pose):
@@ -356,10 +366,7 @@ def sample_in_rounds(
         rate = passed / looked if looked else prior
         batch = int(np.clip(np.ceil(1.3 * missing / max(rate, 1e-3)), 64, config.max_batch))
         batch = min(batch, budget - drawn)
-        chosen = pairs[rng.integers(0, len(pairs), batch)]
-        poses = hand_poses_from_pairs(
-            points, chosen, rng.uniform(0.0, 2.0 * np.pi, batch), rng.uniform(-half_depth, half_depth, batch)
-        )
+        poses = draw_hands(points, pairs, batch, rng, half_depth)
         ok, data = check(poses, missing)
         keep = np.flatnonzero(np.asarray(ok, bool))[:missing]
         drawn += batch
@@ -374,7 +381,9 @@ def sample_in_rounds(
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
-def _antipodal_only(points, normals, mask, poses, config: AntipodalConfig):
+def antipodal_ok(points, normals, mask, poses, config: AntipodalConfig):
+    """(B,) bool: the antipodal test alone on (B, 4, 4) poses over a padded cloud (mask marks real points),
+    without the contact indices, which the planner does not use and which cost ~10x the test itself."""
     return jax.vmap(lambda pose: antipodal_test(points, normals, mask, pose, config).antipodal)(poses)
 
 
@@ -402,21 +411,14 @@ def rejection_counts(
     out = {"pairs": float(len(pairs)), "candidates": float(n_candidates)}
     if not len(pairs) or n_candidates <= 0:
         return out
-    half_depth = config.antipodal.half_extents[2]
-    chosen = pairs[rng.integers(0, len(pairs), n_candidates)]
-    poses = hand_poses_from_pairs(
-        points,
-        chosen,
-        rng.uniform(0.0, 2.0 * np.pi, n_candidates),
-        rng.uniform(-half_depth, half_depth, n_candidates),
-    )
+    poses = draw_hands(points, pairs, n_candidates, rng, config.antipodal.half_extents[2])
     padded_points, mask, padded_normals = pad_cloud(points, _bucket(len(points)), normals)
     antipodal = np.zeros(n_candidates, bool)
     for start in range(0, n_candidates, chunk):
         block = np.tile(np.eye(4, dtype=np.float32), (chunk, 1, 1))
         part = poses[start : start + chunk]
         block[: len(part)] = part
-        ok = _antipodal_only(padded_points, padded_normals, mask, block, config.antipodal)
+        ok = antipodal_ok(padded_points, padded_normals, mask, block, config.antipodal)
         antipodal[start : start + len(part)] = np.asarray(ok)[: len(part)]
     voxels = voxel_downsample(points, config.collision_voxel).astype(np.float64)
     grown = config.antipodal.gripper.collision_boxes()

@@ -26,6 +26,7 @@ from gpp.geometry.grasps import (
     DEFAULT_GRASP_SAMPLER,
     GraspSamplerConfig,
     SampledRounds,
+    antipodal_ok,
     sample_in_rounds,
     sampler_pairs,
 )
@@ -74,13 +75,6 @@ def fused_checks_by_default() -> bool:
 def _hand_hits(voxels, voxel_mask, poses, gripper):
     """(B,) the finger/palm boxes hit the voxelised cloud (`gpp.geometry.collision.hand_collides`)."""
     return jax.vmap(lambda pose: hand_collides(voxels, voxel_mask, pose, gripper))(poses)
-
-
-@functools.partial(jax.jit, static_argnames=("config",))
-def _antipodal_ok(points, normals, mask, poses, config: AntipodalConfig):
-    """(B,) antipodal on the cloud (`antipodal_test(...).antipodal`, without the contact indices, which
-    the planner does not use and which cost ~10x the test itself when computed)."""
-    return jax.vmap(lambda pose: antipodal_test(points, normals, mask, pose, config).antipodal)(poses)
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
@@ -141,7 +135,7 @@ def check_grasp_poses(
     )
     ok = np.zeros(len(poses), bool)
     survivors = np.flatnonzero(free)
-    antipodal = functools.partial(_antipodal_ok, config=config)
+    antipodal = functools.partial(antipodal_ok, config=config)
     found = 0
     for start in range(0, len(survivors), ANTIPODAL_CHUNK):
         if needed is not None and found >= needed:
