@@ -81,6 +81,10 @@ if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
   # one process per cost in $EVAL_COSTS, side by side (each its own JSON lines file), so every cost gets
   # episodes before the call ends; GPU memory is allocated on demand so the processes share the card
   export XLA_PYTHON_CLIENT_PREALLOCATE=false
+  # EVAL_RESUME: a folder of the working tree (untracked, not ignored, so it travels) holding the JSON lines
+  # of earlier calls; the episodes in them are skipped, so a column grows across calls
+  mkdir -p "$OUT/eval/results"
+  [ -n "${EVAL_RESUME:-}" ] && cp "$EVAL_RESUME"/*.jsonl "$OUT/eval/results/" 2>/dev/null
   budget=$(( $(left) - 5 ))
   for cost in ${EVAL_COSTS:-step}; do
     # shellcheck disable=SC2086
