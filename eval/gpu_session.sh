@@ -2,7 +2,8 @@
 # One device call (at most 10 minutes) running the stages named in $STAGES, in order, each within the time
 # left of the call (CALL_SECONDS, default 570):
 #   perception  train the shipped perception networks (train/perception_gpu_job.sh; budgets DATA_S, SEG_S,
-#               SHAPE_S, UNC_S seconds) -> $OUT/seg, $OUT/comp
+#               SHAPE_S, UNC_S seconds; the segmenter trains beside the completer, so SEG_S ~ SHAPE_S + UNC_S;
+#               PERCEPTION_RESUME=assets/weights continues from the shipped weights) -> $OUT/seg, $OUT/comp
 #   sp          generate SP data with the shipped perception weights and train both SP networks
 #               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp, $OUT/sp_eval.log
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
@@ -37,7 +38,7 @@ flatten() {  # flatten <checkpoint dir> <target dir>: config.json + params (spli
 
 if [[ $stages == *" perception "* ]]; then
   bash train/perception_gpu_job.sh --data-time-budget-s "${DATA_S:-90}" --segmentation-seconds "${SEG_S:-70}" \
-    --shape-seconds "${SHAPE_S:-75}" --uncertainty-seconds "${UNC_S:-20}"
+    --shape-seconds "${SHAPE_S:-75}" --uncertainty-seconds "${UNC_S:-20}" ${PERCEPTION_RESUME:+--resume "$PERCEPTION_RESUME"}
   flatten "$OUT"/weights/segmentation/packing "$OUT/seg"
   flatten "$OUT"/weights/completion/packing "$OUT/comp"
   rm -rf "$OUT/weights" "$OUT/eval_gpu" "$OUT/speed.log"

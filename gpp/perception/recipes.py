@@ -266,7 +266,11 @@ def run_recipe(
 def _resumed(resume: str | Path | None, kind: str, config):
     if resume is None:
         return None
-    params = load_checkpoint(Path(resume) / kind / config.task, kind, config=config)
+    # a weights directory as out_dir writes it (<kind>/<task>), or as shipped (<kind>/default)
+    task_dir = Path(resume) / kind / config.task
+    if not (task_dir / "config.json").is_file() and (Path(resume) / kind / "default" / "config.json").is_file():
+        task_dir = Path(resume) / kind / "default"
+    params = load_checkpoint(task_dir, kind, config=config)
     return params.replace(config=config)
 
 

@@ -57,3 +57,18 @@ def test_learning_rate_schedule_follows_steps_or_time():
     # Halfway in time but early in steps: the time budget sets the progress.
     assert abs(learning_rate(config, 200, 5.0) - (0.01 + 0.99 * 0.5)) < 1e-6
     assert abs(learning_rate(config, 1000, 0.0) - 0.01) < 1e-9
+
+
+def test_training_resumes_from_the_shipped_layout(tmp_path):
+    """`--resume` accepts a weights folder as shipped (<kind>/default) as well as one an earlier run wrote."""
+    from gpp.perception.checkpoint import save_checkpoint
+    from gpp.perception.recipes import _resumed
+    from gpp.perception.segmentation import init_segmenter
+
+    params = init_segmenter(TINY_SEG, seed=3)
+    save_checkpoint(tmp_path / "shipped" / "segmentation" / "default", params, dtype="float32")
+    resumed = _resumed(tmp_path / "shipped", "segmentation", TINY_SEG)
+    for a, b in zip(jax.tree.leaves(params.state), jax.tree.leaves(resumed.state), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    save_checkpoint(tmp_path / "run" / "segmentation" / TINY_SEG.task, params, dtype="float32")
+    assert _resumed(tmp_path / "run", "segmentation", TINY_SEG) is not None
