@@ -375,7 +375,9 @@ def run_episodes(
         raise GppError(f"episode indices {list(wanted)} must lie in [0, {episodes})")
     todo = [e for e in wanted if not log.is_done(key, e)]
     runner = _Runner(config, seed, options, log, on_episode) if todo else None
-    progress = _Progress(options.show_progress, episodes, len(log.episodes(key)), config)
+    progress = _Progress(options.show_progress, episodes, config)
+    for record in log.episodes(key):  # a resumed run counts the episodes it skips in its success rates
+        progress.count(record)
     try:
         with progress:
             for start in range(0, len(todo), options.batch):
@@ -391,8 +393,8 @@ def run_episodes(
 class _Progress:
     """A rich progress bar: episodes done, task / place success so far, ETA (no-op when hidden)."""
 
-    def __init__(self, show: bool, total: int, done: int, config: EpisodeConfig) -> None:
-        self.show, self.total, self.done = show, total, done
+    def __init__(self, show: bool, total: int, config: EpisodeConfig) -> None:
+        self.show, self.total, self.done = show, total, 0
         self.successes, self.plans, self.executed = 0, 0, 0
         self.label = f"{config.task} {config.cost} {config.perception.replace('_', '-')}"
         self._progress = None
@@ -425,11 +427,14 @@ class _Progress:
         if self._progress is not None:
             self._progress.__exit__(*exc)
 
-    def advance(self, record: dict[str, Any]) -> None:
+    def count(self, record: dict[str, Any]) -> None:
         self.done += 1
         self.successes += bool(record.get("task_success"))
         self.plans += int(record.get("n_plans", 0))
         self.executed += int(record.get("n_executed", 0))
+
+    def advance(self, record: dict[str, Any]) -> None:
+        self.count(record)
         if self._progress is not None:
             place = f"{self.executed / self.plans:.2f}" if self.plans else "-"
             stats = f"task success {self.successes}/{self.done}, place exec {place}"
