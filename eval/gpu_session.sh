@@ -89,11 +89,14 @@ if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
   budget=$(( $(left) - 5 ))
   for cost in ${EVAL_COSTS:-step}; do
     # shellcheck disable=SC2086
-    timeout "$budget" python3 -m gpp.cli eval --cost "$cost" $EVAL_ARGS --out "$OUT/eval" > "$OUT/eval_$cost.log" 2>&1 &
+    timeout "$budget" python3 -m gpp.cli eval --cost "$cost" $EVAL_ARGS --out "$OUT/eval" > "$OUT/eval_${cost//+/-}.log" 2>&1 &
   done
   wait
-  for cost in ${EVAL_COSTS:-step}; do tail -c 600 "$OUT/eval_$cost.log" | quiet; echo; done
+  for cost in ${EVAL_COSTS:-step}; do tail -c 600 "$OUT/eval_${cost//+/-}.log" | quiet; echo; done
   echo "eval wall ${eval_start}..$(date +%s): $(( $(date +%s) - eval_start )) s"
   wc -l "$OUT"/eval/results/*.jsonl
+  # at most 8 files come back from a call: the results, summaries and logs travel as one archive
+  # (unpack with `tar xzf eval.tar.gz`; the JSON lines resume a local run of the same configuration)
+  tar czf "$OUT/eval.tar.gz" -C "$OUT" eval $(cd "$OUT" && ls eval_*.log) && rm -rf "$OUT"/eval "$OUT"/eval_*.log
 fi
 ls -la "$OUT" "$OUT"/*
