@@ -87,12 +87,20 @@ if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
   mkdir -p "$OUT/eval/results"
   [ -n "${EVAL_RESUME:-}" ] && cp "$EVAL_RESUME"/*.jsonl "$OUT/eval/results/" 2>/dev/null
   budget=$(( $(left) - 5 ))
+  # EVAL_SHARDS=N splits each cost's column over N processes (`--shard I/N`); a local `gpp eval` with the same
+  # arguments merges the shard files
+  shards=${EVAL_SHARDS:-1}
   for cost in ${EVAL_COSTS:-step}; do
-    # shellcheck disable=SC2086
-    timeout "$budget" python3 -m gpp.cli eval --cost "$cost" $EVAL_ARGS --out "$OUT/eval" > "$OUT/eval_${cost//+/-}.log" 2>&1 &
+    for ((i = 0; i < shards; i++)); do
+      shard_args=""
+      [ "$shards" -gt 1 ] && shard_args="--shard $i/$shards"
+      # shellcheck disable=SC2086
+      timeout "$budget" python3 -m gpp.cli eval --cost "$cost" $EVAL_ARGS $shard_args --out "$OUT/eval" \
+        > "$OUT/eval_${cost//+/-}_$i.log" 2>&1 &
+    done
   done
   wait
-  for cost in ${EVAL_COSTS:-step}; do tail -c 600 "$OUT/eval_${cost//+/-}.log" | quiet; echo; done
+  for cost in ${EVAL_COSTS:-step}; do tail -c 600 "$OUT/eval_${cost//+/-}_0.log" | quiet; echo; done
   echo "eval wall ${eval_start}..$(date +%s): $(( $(date +%s) - eval_start )) s"
   wc -l "$OUT"/eval/results/*.jsonl
   # at most 8 files come back from a call: the results, summaries and logs travel as one archive

@@ -51,6 +51,24 @@ class Args:
     """plan: execute every pick-and-place of a plan before re-sensing; first: only the first (MPC)."""
     backend: str = "auto"
     """Physics backend: auto (mjx on GPU, C MuJoCo on CPU), mjx or mujoco."""
+    shard: str | None = None
+    """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
+    processes or machines share one column; a later run without --shard merges the shard files it finds
+    in results/ (and runs what they lack)."""
+
+
+def parse_shard(text: str | None) -> tuple[int, int] | None:
+    """'I/N' -> (I, N) with 0 <= I < N; None passes through; anything else raises GppError."""
+    if text is None:
+        return None
+    parts = str(text).split("/")
+    try:
+        index, count = (int(p) for p in parts)
+    except ValueError:
+        raise GppError(f"--shard must be I/N (e.g. 0/4), got {text!r}") from None
+    if count < 1 or not 0 <= index < count:
+        raise GppError(f"--shard I/N needs N >= 1 and 0 <= I < N, got {text!r}")
+    return index, count
 
 
 def _names(text: str, what: str) -> list[str]:
@@ -83,6 +101,7 @@ def run(args: Args) -> int:
     resolve_backend(args.backend)
     if args.episodes < 1:
         raise GppError(f"--episodes must be >= 1, got {args.episodes}")
+    shard = parse_shard(args.shard)
     if args.objects is not None and not Path(args.objects).is_dir():
         raise GppError(f"--objects {str(args.objects)!r} is not a folder")
     configs = [
@@ -113,6 +132,16 @@ def run(args: Args) -> int:
         split = "objects" if config.objects_dir is not None else config.split
         name = f"{config.task}_{split}_{config.cost}_{config.perception}".replace("+", "-")
         path = out / "results" / f"{name}.jsonl"
+        only = None
+        if shard is not None:
+            path = out / "results" / f"{name}.shard-{shard[0]}-of-{shard[1]}.jsonl"
+            only = [e for e in range(args.episodes) if e % shard[1] == shard[0]]
+        else:
+            log = ResultsLog(path)
+            for part in sorted(path.parent.glob(f"{name}.shard-*-of-*.jsonl")):
+                merged = log.merge(part)
+                if merged:
+                    print(f"merged {merged} episodes from {part}")
         options = RunOptions(
             batch=args.batch,
             workers=args.workers,
@@ -121,7 +150,12 @@ def run(args: Args) -> int:
             show_progress=True,
         )
         run_episodes(
-            episodes=args.episodes, seed=args.seed, results_path=path, config=config, options=options
+            episodes=args.episodes,
+            seed=args.seed,
+            results_path=path,
+            config=config,
+            options=options,
+            only=only,
         )
         log = ResultsLog(path)
         key = config.results_config(args.seed)

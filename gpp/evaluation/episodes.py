@@ -375,9 +375,11 @@ def run_episodes(
         raise GppError(f"episode indices {list(wanted)} must lie in [0, {episodes})")
     todo = [e for e in wanted if not log.is_done(key, e)]
     runner = _Runner(config, seed, options, log, on_episode) if todo else None
-    progress = _Progress(options.show_progress, episodes, config)
+    progress = _Progress(options.show_progress, len(wanted), config)
+    wanted_set = set(wanted)
     for record in log.episodes(key):  # a resumed run counts the episodes it skips in its success rates
-        progress.count(record)
+        if record["episode"] in wanted_set:
+            progress.count(record)
     try:
         with progress:
             for start in range(0, len(todo), options.batch):

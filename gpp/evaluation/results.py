@@ -227,6 +227,20 @@ class ResultsLog:
         """Append the episode record (from `episode_record`) that finishes the given attempt."""
         self._append(_check_record({**record, "attempt": attempt}, "episode record"))
 
+    def merge(self, other: str | Path) -> int:
+        """Append the finished attempts of another results file (e.g. a shard written by another process or
+        machine) whose (configuration, episode) is not finished here; returns how many episodes were added.
+        Records keep their attempt ids; a malformed file raises GppError before anything is appended."""
+        episodes, steps = complete_records(read_records(other)[0])
+        new = [r for r in episodes if not self.is_done(r["config"], r["episode"])]
+        wanted = {(config_key(r["config"]), r["episode"], r["attempt"]) for r in new}
+        for record in steps:
+            if (config_key(record["config"]), record["episode"], record["attempt"]) in wanted:
+                self._append(record)
+        for record in new:
+            self._append(record)
+        return len(new)
+
     def done_episodes(self, config: Mapping[str, Any]) -> set[int]:
         """Indices of the episodes of `config` that are finished in the file."""
         return set(self._done.get(config_key(config), set()))

@@ -206,3 +206,35 @@ def test_pad_goals_repeats_each_objects_goals_to_the_bucket():
     assert counts == [4, 4]
     assert {g.cost for g in padded if g.object_index == 0} == {0.0, 2.0, 4.0}
     assert ep.pad_goals(goals, 1) == goals
+
+
+def test_shards_merge_to_the_unsharded_results(tmp_path, capsys):
+    """Two `--shard I/2` runs, then a plain run that merges them: the same episodes as one plain run."""
+    from gpp import cli
+    from gpp.commands.eval import parse_shard
+
+    base = ["eval", "--episodes", "2", "--cost", "step", "--iterations", "1", "--grasps", "30"]
+    base += ["--places", "0", "--no-motion", "--batch", "1", "--seed", "5"]
+    whole, sharded = tmp_path / "whole", tmp_path / "sharded"
+    assert cli.main([*base, "--out", str(whole)]) == 0
+    for index in (0, 1):
+        assert cli.main([*base, "--out", str(sharded), "--shard", f"{index}/2"]) == 0
+    results = sharded / "results"
+    shards = sorted(p.name for p in results.glob("*.shard-*.jsonl"))
+    assert shards == ["canonical_test1_step_gt.shard-0-of-2.jsonl", "canonical_test1_step_gt.shard-1-of-2.jsonl"]
+    assert [r["episode"] for r in ResultsLog(results / shards[1]).episodes()] == [1]
+    capsys.readouterr()
+    assert cli.main([*base, "--out", str(sharded)]) == 0
+    assert "merged 1 episodes" in capsys.readouterr().out
+    a = ResultsLog(whole / "results" / "canonical_test1_step_gt.jsonl")
+    b = ResultsLog(results / "canonical_test1_step_gt.jsonl")
+    assert len(b.episodes()) == 2
+    key = lambda r: r["episode"]  # noqa: E731
+    assert _strip(sorted(a.episodes(), key=key), DETERMINISTIC_EPISODE) == _strip(
+        sorted(b.episodes(), key=key), DETERMINISTIC_EPISODE
+    )
+    assert ResultsLog(results / "canonical_test1_step_gt.jsonl").merge(results / shards[0]) == 0
+    assert parse_shard("3/4") == (3, 4) and parse_shard(None) is None
+    for bad in ("4/4", "1", "a/b", "0/0"):
+        with pytest.raises(GppError, match="--shard"):
+            parse_shard(bad)
