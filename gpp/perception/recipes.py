@@ -267,9 +267,9 @@ def _resumed(resume: str | Path | None, kind: str, config):
     if resume is None:
         return None
     # a weights directory as out_dir writes it (<kind>/<task>), or as shipped (<kind>/default)
-    task_dir = Path(resume) / kind / config.task
-    if not (task_dir / "config.json").is_file() and (Path(resume) / kind / "default" / "config.json").is_file():
-        task_dir = Path(resume) / kind / "default"
+    task_dir, shipped = Path(resume) / kind / config.task, Path(resume) / kind / "default"
+    if not (task_dir / "config.json").is_file() and (shipped / "config.json").is_file():
+        task_dir = shipped
     params = load_checkpoint(task_dir, kind, config=config)
     return params.replace(config=config)
 

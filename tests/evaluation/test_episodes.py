@@ -221,7 +221,7 @@ def test_shards_merge_to_the_unsharded_results(tmp_path, capsys):
         assert cli.main([*base, "--out", str(sharded), "--shard", f"{index}/2"]) == 0
     results = sharded / "results"
     shards = sorted(p.name for p in results.glob("*.shard-*.jsonl"))
-    assert shards == ["canonical_test1_step_gt.shard-0-of-2.jsonl", "canonical_test1_step_gt.shard-1-of-2.jsonl"]
+    assert shards == [f"canonical_test1_step_gt.shard-{i}-of-2.jsonl" for i in (0, 1)]
     assert [r["episode"] for r in ResultsLog(results / shards[1]).episodes()] == [1]
     capsys.readouterr()
     assert cli.main([*base, "--out", str(sharded)]) == 0
