@@ -271,6 +271,7 @@ def main(args: Args) -> None:
         }
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1))
+
     for batch in batches:
         if args.anchor:
             qpos = _anchor_states(world, batch, args.seed)

@@ -96,7 +96,7 @@ def np_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
 
 
 def np_pose_from_xyz_quat(values: list[float] | np.ndarray) -> np.ndarray:
-    """"x y z qw qx qy qz" (7 numbers, metres) -> (4,4), as the CLI's --pose/--start/--goal take it."""
+    """ "x y z qw qx qy qz" (7 numbers, metres) -> (4,4), as the CLI's --pose/--start/--goal take it."""
     values = np.asarray(values, dtype=np.float64).reshape(-1)
     if values.shape != (7,) or not np.all(np.isfinite(values)) or np.linalg.norm(values[3:]) < 1e-9:
         raise ValueError(
