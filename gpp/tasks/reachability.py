@@ -79,11 +79,15 @@ def sample_object_grasps(
     """Up to n antipodal grasps per object (gpp.geometry.grasps.sample_grasps), as obj_from_hand (G, 4, 4).
 
     clouds, normals: (N_i, 3) world frame; frames: (4, 4) world_from_obj of each object's planning frame.
+    Drawn with the planner's sampler (`sample_grasp_rounds`): the same poses as `sample_grasps` for the
+    same rng, without the contact indices and fixed-shape, so that a packing cycle does not recompile and
+    re-run the contact search (31 of a 56 s CPU cycle before).
     """
-    from gpp.geometry.grasps import sample_grasps
+    from gpp.planning.components import prepare_cloud, sample_grasp_rounds
 
     out = {}
     for index, (cloud, normal, frame) in enumerate(zip(clouds, normals, frames, strict=True)):
-        world_from_hand = sample_grasps(np.asarray(cloud), np.asarray(normal), n, rng).world_from_hand
+        prepared = prepare_cloud(np.asarray(cloud), np.asarray(normal), rng)
+        world_from_hand = sample_grasp_rounds(prepared, n, rng).poses
         out[index] = np.linalg.inv(np.asarray(frame, dtype=np.float64)) @ world_from_hand
     return out

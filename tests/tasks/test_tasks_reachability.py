@@ -47,3 +47,21 @@ def test_robot_feasibility_matches_the_matrix() -> None:
     assert got.tolist() == [[True, True, False, False]] * 3
     keep = grasp_reachability_filter({0: hands}, robot_feasibility(post))
     assert keep(0, poses).tolist() == [True, True, False, False]
+
+
+def test_object_grasps_are_the_geometry_samplers_in_the_objects_frames() -> None:
+    """sample_object_grasps draws with the planner's fast sampler: the poses of `sample_grasps`, per frame."""
+    import trimesh
+
+    from gpp.geometry.grasps import sample_grasps
+    from gpp.tasks.reachability import sample_object_grasps
+
+    mesh = trimesh.creation.box((0.06, 0.04, 0.08))
+    points, faces = trimesh.sample.sample_surface_even(mesh, 600, seed=1)
+    normals = mesh.face_normals[faces]
+    frame = np.eye(4)
+    frame[:3, 3] = [0.4, 0.0, -0.04]
+    got = sample_object_grasps([points], [normals], [frame], 20, np.random.default_rng(3))
+    expected = sample_grasps(points, normals, 20, np.random.default_rng(3)).world_from_hand
+    assert got[0].shape == (20, 4, 4)
+    np.testing.assert_allclose(frame @ got[0], expected, atol=1e-6)
