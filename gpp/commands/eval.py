@@ -137,9 +137,10 @@ def run(args: Args) -> int:
             path = out / "results" / f"{name}.shard-{shard[0]}-of-{shard[1]}.jsonl"
             only = [e for e in range(args.episodes) if e % shard[1] == shard[0]]
         else:
-            log = ResultsLog(path)
-            for part in sorted(path.parent.glob(f"{name}.shard-*-of-*.jsonl")):
-                merged = log.merge(part)
+            parts = sorted(path.parent.glob(f"{name}.shard-*-of-*.jsonl"))
+            main_log = ResultsLog(path) if parts else None  # read the main file only when there is a shard
+            for part in parts:
+                merged = main_log.merge(part)
                 if merged:
                     print(f"merged {merged} episodes from {part}")
         options = RunOptions(
