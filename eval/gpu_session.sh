@@ -3,7 +3,8 @@
 # left of the call (CALL_SECONDS, default 570):
 #   perception  train the shipped perception networks (train/perception_gpu_job.sh; budgets DATA_S, SEG_S,
 #               SHAPE_S, UNC_S seconds; the segmenter trains beside the completer, so SEG_S ~ SHAPE_S + UNC_S;
-#               PERCEPTION_RESUME=assets/weights continues from the shipped weights) -> $OUT/seg, $OUT/comp
+#               PERCEPTION_RESUME=assets/weights continues from the shipped weights; PERCEPTION_ARGS adds
+#               arguments of train/perception_train.py, e.g. "--shape-steps 100000") -> $OUT/seg, $OUT/comp
 #   sp          generate SP data with the shipped perception weights and train both SP networks
 #               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp, $OUT/sp_eval.log
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
@@ -38,7 +39,8 @@ flatten() {  # flatten <checkpoint dir> <target dir>: config.json + params (spli
 
 if [[ $stages == *" perception "* ]]; then
   bash train/perception_gpu_job.sh --data-time-budget-s "${DATA_S:-90}" --segmentation-seconds "${SEG_S:-70}" \
-    --shape-seconds "${SHAPE_S:-75}" --uncertainty-seconds "${UNC_S:-20}" ${PERCEPTION_RESUME:+--resume "$PERCEPTION_RESUME"}
+    --shape-seconds "${SHAPE_S:-75}" --uncertainty-seconds "${UNC_S:-20}" ${PERCEPTION_RESUME:+--resume "$PERCEPTION_RESUME"} \
+    ${PERCEPTION_ARGS:-}
   flatten "$OUT"/weights/segmentation/packing "$OUT/seg"
   flatten "$OUT"/weights/completion/packing "$OUT/comp"
   rm -rf "$OUT/weights" "$OUT/eval_gpu" "$OUT/speed.log"
