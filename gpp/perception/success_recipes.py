@@ -38,6 +38,9 @@ class SPRecipe:
     place_model: SuccessConfig = SuccessConfig.for_kind("place")
     grasp_train: TrainConfig = TrainConfig(steps=6000, batch_size=128, learning_rate=1e-3, warmup_steps=200)
     place_train: TrainConfig = TrainConfig(steps=4000, batch_size=64, learning_rate=1e-3, warmup_steps=200)
+    # keep the parameters with the lowest val BCE, measured every 5 calls (the fifth session's full run
+    # without it: grasp training loss 0.10 against val AUROC 0.75, an overfit net that needed T = 2.75)
+    early_stopping: bool = True
     seed: int = 0
 
     def data_config(self, split: str) -> SPDataConfig:
@@ -145,7 +148,14 @@ def run_sp_recipe(
         model_config = dataclasses.replace(model_config, num_points=int(inputs.shape[1]))
         if train_seconds is not None:
             train_config = dataclasses.replace(train_config, max_seconds=train_seconds)
-        params, info = train_success(model_config, train_config, inputs, labels, progress=f"SP {kind}")
+        validation = (
+            (datasets["val"][f"{kind}_inputs"], datasets["val"][f"{kind}_label"])
+            if recipe.early_stopping
+            else None
+        )
+        params, info = train_success(
+            model_config, train_config, inputs, labels, progress=f"SP {kind}", validation=validation
+        )
         params = calibrate(params, datasets["val"][f"{kind}_inputs"], datasets["val"][f"{kind}_label"])
         metadata = {
             "recipe": recipe.name,
@@ -154,6 +164,8 @@ def run_sp_recipe(
             "val_samples": counts["val"][kind],
             "train_positive_rate": float(labels.mean()),
             "steps": info["steps"],
+            "selected_step": info.get("selected_step"),
+            "validation_bce": info.get("validation"),
             "train_seconds": info["seconds"],
             "final_loss": info["loss"][-1] if info["loss"] else None,
             "data": {s: dataclasses.asdict(recipe.data_config(s)) for s in SPLITS},

@@ -55,9 +55,16 @@ def train_success(
     labels: np.ndarray,
     init: SuccessParams | None = None,
     progress: str | None = "SP",
+    validation: tuple[np.ndarray, np.ndarray] | None = None,
+    validate_every: int = 5,
 ) -> tuple[SuccessParams, dict]:
     """Train an SP network on inputs (S, N, 3) (success.grasp_encoding / place_encoding) and labels (S,)
-    bool with BCE. Returns the params and {"loss": per-call means, "seconds", "steps"}."""
+    bool with BCE. Returns the params and {"loss": per-call means, "seconds", "steps"}.
+
+    validation (inputs, labels): held-out samples whose BCE (raw logits, before temperature scaling) is
+    measured every validate_every calls; the parameters with the lowest one are returned (early stopping by
+    model selection: on the skewed SP labels the grasp network overfits long before the schedule ends), and
+    the info gains "validation" [(step, bce), ...] and "selected_step"."""
     inputs = np.asarray(inputs, np.float32)
     labels = np.asarray(labels, np.float32)
     if inputs.ndim != 3 or inputs.shape[1:] != (model_config.num_points, 3):
@@ -83,13 +90,28 @@ def train_success(
     ts = TrainState(
         params.state, tx.init(params.state), jax.random.key(config.seed), jnp.zeros((), jnp.int32)
     )
+    validate = None
+    if validation is not None:
+        val_inputs = np.asarray(validation[0], np.float32)
+        val_labels = np.asarray(validation[1], bool)
+        if len(val_inputs) == 0 or len(val_inputs) != len(val_labels):
+            raise GppError(
+                f"SP validation needs one label per input and at least one sample, "
+                f"got {len(val_inputs)}/{len(val_labels)}"
+            )
+
+        def validate(state) -> float:
+            logits = success_logits(params.replace(state=state), val_inputs)
+            return binary_nll(probabilities(logits, 1.0), val_labels)
+
     start = time.perf_counter()
-    ts, history = _fit(ts, loss_fn, tx, (inputs, labels), augment, config, progress)
-    return params.replace(state=ts.state), {
-        "loss": history,
-        "seconds": time.perf_counter() - start,
-        "steps": int(ts.step),
-    }
+    ts, history = _fit(ts, loss_fn, tx, (inputs, labels), augment, config, progress, validate, validate_every)
+    info = {"loss": history, "seconds": time.perf_counter() - start, "steps": int(ts.step)}
+    if validate is not None:
+        info["validation"] = [list(pair) for pair in validate.history]
+        info["selected_step"] = int(ts.step)
+        info["steps"] = int(validate.history[-1][0])  # steps run; the returned state is selected_step
+    return params.replace(state=ts.state), info
 
 
 def success_logits(params: SuccessParams, inputs: np.ndarray, batch_size: int = 256) -> np.ndarray:

@@ -120,10 +120,16 @@ def _fit(
     augment: Callable,
     config: TrainConfig,
     progress: str | None,
+    validate: Callable | None = None,
+    validate_every: int = 10,
 ) -> tuple[TrainState, list[float]]:
     """Run config.steps optimiser steps of loss_fn(state, *batch) over the device arrays (leading axis =
     sample), config.steps_per_call at a time (fewer when config.max_seconds runs out first). Returns the
-    final state and the mean loss of every call."""
+    final state and the mean loss of every call.
+
+    With validate (state -> float, lower is better), it is called every validate_every calls and after the
+    last, and the state with the lowest value is returned instead of the final one (early stopping by
+    model selection; the schedule still runs to the end). validate.history then holds (step, value) pairs."""
     num_samples = arrays[0].shape[0]
 
     @partial(jax.jit, static_argnums=2)
@@ -155,11 +161,21 @@ def _fit(
         TimeElapsedColumn(),
         TimeRemainingColumn(),
     )
+    best: tuple[float, TrainState] | None = None
+    checks: list[tuple[int, float]] = []
+
+    def check(ts: TrainState) -> None:
+        nonlocal best
+        value = float(validate(ts.state))
+        checks.append((int(ts.step), value))
+        if best is None or value < best[0]:
+            best = (value, ts)
+
     with Progress(*columns, disable=progress is None) as bar:
         task = bar.add_task(progress or "", total=config.steps, loss=float("nan"))
         start = time.perf_counter()
         done = 0
-        for length in calls:
+        for index, length in enumerate(calls):
             elapsed = time.perf_counter() - start
             if config.max_seconds is not None and elapsed > config.max_seconds:
                 break
@@ -168,6 +184,13 @@ def _fit(
             done += length
             history.append(float(loss))
             bar.update(task, advance=length, loss=history[-1])
+            if validate is not None and (index + 1) % max(validate_every, 1) == 0:
+                check(train_state)
+    if validate is not None:
+        if not checks or checks[-1][0] != int(train_state.step):
+            check(train_state)
+        validate.history = checks  # type: ignore[attr-defined]
+        train_state = best[1]
     return train_state, history
 
 

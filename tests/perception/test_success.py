@@ -132,6 +132,33 @@ def test_tiny_training_lowers_the_loss():
     assert np.mean((p > 0.5) == labels) > 0.8
 
 
+def test_early_stopping_returns_the_state_with_the_lowest_validation_bce():
+    from gpp.perception.calibration import binary_nll
+    from gpp.perception.success_training import probabilities, success_logits
+    from gpp.perception.training import TrainConfig
+
+    rng = np.random.default_rng(5)
+    inputs, labels = _toy_grasps(rng, 64)
+    # validation labels unrelated to the inputs: training on the real rule makes validation worse, so the
+    # selected state is not simply the last one
+    val_inputs, _ = _toy_grasps(rng, 48)
+    val_labels = rng.random(48) < 0.5
+    config = SuccessConfig.for_kind("grasp", **SMALL)
+    train = TrainConfig(steps=80, batch_size=16, steps_per_call=10, learning_rate=3e-3, warmup_steps=1)
+    params, info = train_success(
+        config, train, inputs, labels, progress=None, validation=(val_inputs, val_labels), validate_every=1
+    )
+    steps = [step for step, _ in info["validation"]]
+    values = [value for _, value in info["validation"]]
+    assert steps == list(range(10, 81, 10)) and info["steps"] == 80
+    assert info["selected_step"] == steps[int(np.argmin(values))]
+    bce = binary_nll(probabilities(success_logits(params, val_inputs), 1.0), val_labels)
+    assert bce == pytest.approx(min(values), rel=1e-4)
+    with pytest.raises(GppError, match="validation"):
+        empty = (val_inputs[:0], val_labels[:0])
+        train_success(config, train, inputs, labels, progress=None, validation=empty)
+
+
 def test_fit_temperature_recovers_a_known_temperature():
     rng = np.random.default_rng(5)
     true_logit = rng.normal(0, 2.0, 20000)
