@@ -148,15 +148,16 @@ def run_sp_recipe(
         model_config = dataclasses.replace(model_config, num_points=int(inputs.shape[1]))
         if train_seconds is not None:
             train_config = dataclasses.replace(train_config, max_seconds=train_seconds)
-        validation = (
-            (datasets["val"][f"{kind}_inputs"], datasets["val"][f"{kind}_label"])
-            if recipe.early_stopping
-            else None
-        )
+        val = (datasets["val"][f"{kind}_inputs"], datasets["val"][f"{kind}_label"])
         params, info = train_success(
-            model_config, train_config, inputs, labels, progress=f"SP {kind}", validation=validation
+            model_config,
+            train_config,
+            inputs,
+            labels,
+            progress=f"SP {kind}",
+            validation=val if recipe.early_stopping else None,
         )
-        params = calibrate(params, datasets["val"][f"{kind}_inputs"], datasets["val"][f"{kind}_label"])
+        params = calibrate(params, *val)
         metadata = {
             "recipe": recipe.name,
             "task": recipe.task,

@@ -91,6 +91,7 @@ def train_success(
         params.state, tx.init(params.state), jax.random.key(config.seed), jnp.zeros((), jnp.int32)
     )
     validate = None
+    checks: list[list] = []  # [step, val BCE] of every validation
     if validation is not None:
         val_inputs = np.asarray(validation[0], np.float32)
         val_labels = np.asarray(validation[1], bool)
@@ -100,17 +101,18 @@ def train_success(
                 f"got {len(val_inputs)}/{len(val_labels)}"
             )
 
-        def validate(state) -> float:
-            logits = success_logits(params.replace(state=state), val_inputs)
-            return binary_nll(probabilities(logits, 1.0), val_labels)
+        def validate(train_state: TrainState) -> float:
+            logits = success_logits(params.replace(state=train_state.state), val_inputs)
+            checks.append([int(train_state.step), binary_nll(probabilities(logits, 1.0), val_labels)])
+            return checks[-1][1]
 
     start = time.perf_counter()
     ts, history = _fit(ts, loss_fn, tx, (inputs, labels), augment, config, progress, validate, validate_every)
     info = {"loss": history, "seconds": time.perf_counter() - start, "steps": int(ts.step)}
     if validate is not None:
-        info["validation"] = [list(pair) for pair in validate.history]
+        info["validation"] = checks
         info["selected_step"] = int(ts.step)
-        info["steps"] = int(validate.history[-1][0])  # steps run; the returned state is selected_step
+        info["steps"] = checks[-1][0]  # steps run; the returned state is selected_step
     return params.replace(state=ts.state), info
 
 

@@ -127,9 +127,9 @@ def _fit(
     sample), config.steps_per_call at a time (fewer when config.max_seconds runs out first). Returns the
     final state and the mean loss of every call.
 
-    With validate (state -> float, lower is better), it is called every validate_every calls and after the
-    last, and the state with the lowest value is returned instead of the final one (early stopping by
-    model selection; the schedule still runs to the end). validate.history then holds (step, value) pairs."""
+    With validate (TrainState -> float, lower is better), it is called every validate_every calls and after
+    the last, and the state with the lowest value is returned instead of the final one (early stopping by
+    model selection; the schedule still runs to the end)."""
     num_samples = arrays[0].shape[0]
 
     @partial(jax.jit, static_argnums=2)
@@ -162,12 +162,12 @@ def _fit(
         TimeRemainingColumn(),
     )
     best: tuple[float, TrainState] | None = None
-    checks: list[tuple[int, float]] = []
+    checked_step = -1
 
     def check(ts: TrainState) -> None:
-        nonlocal best
-        value = float(validate(ts.state))
-        checks.append((int(ts.step), value))
+        nonlocal best, checked_step
+        value = float(validate(ts))
+        checked_step = int(ts.step)
         if best is None or value < best[0]:
             best = (value, ts)
 
@@ -187,9 +187,8 @@ def _fit(
             if validate is not None and (index + 1) % max(validate_every, 1) == 0:
                 check(train_state)
     if validate is not None:
-        if not checks or checks[-1][0] != int(train_state.step):
+        if checked_step != int(train_state.step):
             check(train_state)
-        validate.history = checks  # type: ignore[attr-defined]
         train_state = best[1]
     return train_state, history
 
