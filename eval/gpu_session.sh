@@ -6,7 +6,8 @@
 #               PERCEPTION_RESUME=assets/weights continues from the shipped weights; PERCEPTION_ARGS adds
 #               arguments of train/perception_train.py, e.g. "--shape-steps 100000") -> $OUT/seg, $OUT/comp
 #   sp          generate SP data with the shipped perception weights and train both SP networks
-#               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp, $OUT/sp_eval.log
+#               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp, $OUT/sp_eval.log; the new
+#               networks replace the shipped ones for the later stages of the call (SP_INSTALL=0: not)
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
 #   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
 # Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and large params are
@@ -52,6 +53,14 @@ if [[ $stages == *" sp "* ]]; then
   flatten /tmp/sp/weights/sp_grasp/default "$OUT/spg"
   flatten /tmp/sp/weights/sp_place/default "$OUT/spp"
   cp /tmp/sp/eval/*.json "$OUT/spg/" 2>/dev/null
+  # later stages of this call (planner bench, eval) use the new networks: they replace the shipped ones in the
+  # device's copy of the tree (SP_INSTALL=0 keeps the shipped ones)
+  if [ "${SP_INSTALL:-1}" = 1 ] && [ -f /tmp/sp/weights/sp_grasp/default/params.msgpack ] \
+    && [ -f /tmp/sp/weights/sp_place/default/params.msgpack ]; then
+    cp -r /tmp/sp/weights/sp_grasp/default/. assets/weights/sp_grasp/default/
+    cp -r /tmp/sp/weights/sp_place/default/. assets/weights/sp_place/default/
+    echo "== installed the new SP networks for the rest of the call"
+  fi
 fi
 bench() {  # bench <name> <seconds, at most the time left> <output suffix> <args...>
   local name=$1 budget=$2 suffix=$3
