@@ -10,6 +10,8 @@
 #               networks replace the shipped ones for the later stages of the call (SP_INSTALL=0: not)
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
 #   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
+# The tree and .whl must fit the 64 MiB a call carries: for an sp call, move assets/weights/sp_* out of the
+# working tree first (the stage makes and installs new ones; `git checkout -- assets/weights` restores them).
 # Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and large params are
 # split (rejoin with `cat params.part.* > params.msgpack`). Run from the repository root with carry [".whl"]
 # (/work/shared/tools/gpu-wheels.sh embreex ompl==2.0.1, then `rm .whl/pyopengl-*.whl`: with MUJOCO_GL=disable
@@ -57,6 +59,7 @@ if [[ $stages == *" sp "* ]]; then
   # device's copy of the tree (SP_INSTALL=0 keeps the shipped ones)
   if [ "${SP_INSTALL:-1}" = 1 ] && [ -f /tmp/sp/weights/sp_grasp/default/params.msgpack ] \
     && [ -f /tmp/sp/weights/sp_place/default/params.msgpack ]; then
+    mkdir -p assets/weights/sp_grasp/default assets/weights/sp_place/default
     cp -r /tmp/sp/weights/sp_grasp/default/. assets/weights/sp_grasp/default/
     cp -r /tmp/sp/weights/sp_place/default/. assets/weights/sp_place/default/
     echo "== installed the new SP networks for the rest of the call"
