@@ -6,7 +6,7 @@
 #               PERCEPTION_RESUME=assets/weights continues from the shipped weights; PERCEPTION_ARGS adds
 #               arguments of train/perception_train.py, e.g. "--shape-steps 100000") -> $OUT/seg, $OUT/comp
 #   sp          generate SP data with the shipped perception weights and train both SP networks
-#               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp, $OUT/sp_eval.log; the new
+#               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp params, $OUT/sp_meta.tar.gz; the new
 #               networks replace the shipped ones for the later stages of the call (SP_INSTALL=0: not)
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
 #   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
@@ -55,6 +55,10 @@ if [[ $stages == *" sp "* ]]; then
   flatten /tmp/sp/weights/sp_grasp/default "$OUT/spg"
   flatten /tmp/sp/weights/sp_place/default "$OUT/spp"
   cp /tmp/sp/eval/*.json "$OUT/spg/" 2>/dev/null
+  # at most 8 files come back from a call: the configs, reports and log travel as one archive beside the two
+  # params files (unpack with `tar xzf sp_meta.tar.gz` in the fetched folder)
+  (cd "$OUT" && tar czf sp_meta.tar.gz $(ls spg/*.json spp/*.json sp_job.log 2>/dev/null) \
+    && rm -f spg/*.json spp/*.json sp_job.log)
   # later stages of this call (planner bench, eval) use the new networks: they replace the shipped ones in the
   # device's copy of the tree (SP_INSTALL=0 keeps the shipped ones)
   if [ "${SP_INSTALL:-1}" = 1 ] && [ -f /tmp/sp/weights/sp_grasp/default/params.msgpack ] \
