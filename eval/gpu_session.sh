@@ -108,17 +108,23 @@ if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
   # EVAL_SHARDS=N splits each cost's column over N processes (`--shard I/N`); a local `gpp eval` with the same
   # arguments merges the shard files
   shards=${EVAL_SHARDS:-1}
+  # EVAL_PERCEPTIONS="gt gt-seg" runs each perception mode in its own processes too (leave --perception out
+  # of EVAL_ARGS then); unset, EVAL_ARGS says which
   for cost in ${EVAL_COSTS:-step}; do
-    for ((i = 0; i < shards; i++)); do
-      shard_args=""
-      [ "$shards" -gt 1 ] && shard_args="--shard $i/$shards"
-      # shellcheck disable=SC2086
-      timeout "$budget" python3 -m gpp.cli eval --cost "$cost" $EVAL_ARGS $shard_args --out "$OUT/eval" \
-        > "$OUT/eval_${cost//+/-}_$i.log" 2>&1 &
+    for perception in ${EVAL_PERCEPTIONS:-_}; do
+      perception_args=""
+      [ "$perception" != _ ] && perception_args="--perception $perception"
+      for ((i = 0; i < shards; i++)); do
+        shard_args=""
+        [ "$shards" -gt 1 ] && shard_args="--shard $i/$shards"
+        # shellcheck disable=SC2086
+        timeout "$budget" python3 -m gpp.cli eval --cost "$cost" $perception_args $EVAL_ARGS $shard_args \
+          --out "$OUT/eval" > "$OUT/eval_${cost//+/-}_${perception}_$i.log" 2>&1 &
+      done
     done
   done
   wait
-  for cost in ${EVAL_COSTS:-step}; do tail -c 600 "$OUT/eval_${cost//+/-}_0.log" | quiet; echo; done
+  for log in "$OUT"/eval_*_0.log; do tail -c 600 "$log" | quiet; echo; done
   echo "eval wall ${eval_start}..$(date +%s): $(( $(date +%s) - eval_start )) s"
   wc -l "$OUT"/eval/results/*.jsonl
   # at most 8 files come back from a call: the results, summaries and logs travel as one archive
