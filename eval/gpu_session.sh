@@ -12,6 +12,8 @@
 #   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
 # The tree and .whl must fit the 64 MiB a call carries: for an sp call, move assets/weights/sp_* out of the
 # working tree first (the stage makes and installs new ones; `git checkout -- assets/weights` restores them).
+# At most 8 files come back from a call: perception returns 5 (two configs, the segmenter's params, the
+# completer's in two parts), sp 3 (two params files and sp_meta.tar.gz), each bench 1, eval 1 (eval.tar.gz).
 # Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and large params are
 # split (rejoin with `cat params.part.* > params.msgpack`). Run from the repository root with carry [".whl"]
 # (/work/shared/tools/gpu-wheels.sh embreex ompl==2.0.1, then `rm .whl/pyopengl-*.whl`: with MUJOCO_GL=disable
