@@ -242,6 +242,10 @@ def judge(truth: EpisodeTruth, config: BottlesConfig | None = None) -> dict[str,
     A bottle (model frame: origin at its bottom centre, z up its axis) is on a coaster iff its origin's x, y
     is within the coaster radius of the coaster's centre, its z axis within 20 deg of vertical and its origin
     within 2 cm of the coaster top. Each coaster counts at most one bottle.
+
+    Diagnostics per bottle (ours, for telling failures apart): `bottle_tilt_deg`, the angle between its axis
+    and the vertical (180 = upside down), and `bottle_coaster_offset_m`, the horizontal distance of its bottom
+    centre to the nearest coaster centre.
     """
     config = config or default_config()
     if truth.coaster_top_centres is None or truth.coaster_radii is None:
@@ -257,10 +261,16 @@ def judge(truth: EpisodeTruth, config: BottlesConfig | None = None) -> dict[str,
             if not used[j] and is_on_coaster(pose[:3, 2], pose[:3, 3], coaster, config):
                 placed[i] = used[j] = True
                 break
+    poses = np.asarray(truth.world_from_model, dtype=np.float64).reshape(-1, 4, 4)
+    tilt = np.degrees(np.arccos(np.clip(poses[:, 2, 2], -1.0, 1.0)))
+    offsets = np.linalg.norm(poses[:, None, :2, 3] - centres[None, :, :2], axis=-1)  # (bottles, coasters)
+    nearest = offsets.min(axis=1) if len(centres) else [None] * len(poses)
     return {
         "task_success": bool(len(centres) > 0 and used.all()),
         "n_placed_correctly": int(placed.sum()),
         "bottle_placed": [bool(p) for p in placed],
+        "bottle_tilt_deg": [round(float(t), 2) for t in tilt],
+        "bottle_coaster_offset_m": [None if d is None else round(float(d), 4) for d in nearest],
     }
 
 

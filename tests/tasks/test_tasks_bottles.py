@@ -117,11 +117,17 @@ def test_judge_bottles() -> None:
     radii = np.array([0.045, 0.05])
     on = [np_pose(yaw_rotation(0.4), centres[0] + [0.01, 0.0, 0.0]), np_pose(np.eye(3), centres[1])]
     truth = EpisodeTruth(points, np.stack(on), centres, radii)
-    assert bottles.judge(truth) == {
+    verdict = bottles.judge(truth)
+    assert {k: verdict[k] for k in ("task_success", "n_placed_correctly", "bottle_placed")} == {
         "task_success": True,
         "n_placed_correctly": 2,
         "bottle_placed": [True, True],
     }
+    assert verdict["bottle_tilt_deg"] == [0.0, 0.0]
+    assert verdict["bottle_coaster_offset_m"] == pytest.approx([0.01, 0.0], abs=1e-4)
+    upside_down = np_pose(rotation_between([0, 0, 1], [0, 0, -1]), centres[1])
+    verdict = bottles.judge(dataclasses.replace(truth, world_from_model=np.stack([on[0], upside_down])))
+    assert verdict["bottle_placed"] == [True, False] and verdict["bottle_tilt_deg"][1] == pytest.approx(180.0)
     tilted = np_pose(rotation_between([0, 0, 1], [np.sin(0.44), 0, np.cos(0.44)]), centres[1])  # 25 deg
     assert bottles.judge(dataclasses.replace(truth, world_from_model=np.stack([on[0], tilted])))[
         "bottle_placed"
