@@ -65,9 +65,9 @@ if [[ $stages == *" sp "* ]]; then
   # device's copy of the tree (SP_INSTALL=0 keeps the shipped ones)
   if [ "${SP_INSTALL:-1}" = 1 ] && [ -f /tmp/sp/weights/sp_grasp/default/params.msgpack ] \
     && [ -f /tmp/sp/weights/sp_place/default/params.msgpack ]; then
-    mkdir -p assets/weights/sp_grasp/default assets/weights/sp_place/default
-    cp -r /tmp/sp/weights/sp_grasp/default/. assets/weights/sp_grasp/default/
-    cp -r /tmp/sp/weights/sp_place/default/. assets/weights/sp_place/default/
+    for net in sp_grasp sp_place; do
+      mkdir -p "assets/weights/$net/default" && cp -r "/tmp/sp/weights/$net/default/." "assets/weights/$net/default/"
+    done
     echo "== installed the new SP networks for the rest of the call"
   fi
 fi

@@ -188,10 +188,16 @@ def upright_displacement(
     return np_pose(rotation, np.asarray(target) - rotation @ np.asarray(bottom))
 
 
+def tilt_deg(axis: np.ndarray) -> np.ndarray:
+    """Angle [deg] between unit bottle axes (..., 3) (bottom to top) and the vertical: 0 upright, 180 upside
+    down."""
+    return np.degrees(np.arccos(np.clip(np.asarray(axis)[..., 2], -1.0, 1.0)))
+
+
 def is_on_coaster(axis: np.ndarray, bottom: np.ndarray, coaster: Coaster, config: BottlesConfig) -> bool:
     """Whether a bottle (unit axis bottom to top, bottom centre; world) stands on a coaster by DESIGN.md's
     success criteria: the planner asks it of perceived bottles, the judge of the ground truth."""
-    upright = np.degrees(np.arccos(np.clip(axis[2], -1.0, 1.0))) <= config.upright_tolerance_deg
+    upright = tilt_deg(axis) <= config.upright_tolerance_deg
     centred = np.linalg.norm(bottom[:2] - coaster.top_centre[:2]) <= coaster.radius
     level = abs(bottom[2] - coaster.top_centre[2]) <= config.bottom_tolerance
     return bool(upright and centred and level)
@@ -262,7 +268,7 @@ def judge(truth: EpisodeTruth, config: BottlesConfig | None = None) -> dict[str,
                 placed[i] = used[j] = True
                 break
     poses = np.asarray(truth.world_from_model, dtype=np.float64).reshape(-1, 4, 4)
-    tilt = np.degrees(np.arccos(np.clip(poses[:, 2, 2], -1.0, 1.0)))
+    tilt = tilt_deg(poses[:, :3, 2])
     offsets = np.linalg.norm(poses[:, None, :2, 3] - centres[None, :, :2], axis=-1)  # (bottles, coasters)
     nearest = offsets.min(axis=1) if len(centres) else [None] * len(poses)
     return {
