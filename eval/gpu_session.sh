@@ -10,8 +10,10 @@
 #               networks replace the shipped ones for the later stages of the call (SP_INSTALL=0: not)
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
 #   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
-# The tree and .whl must fit the 64 MiB a call carries: for an sp call, move assets/weights/sp_* out of the
-# working tree first (the stage makes and installs new ones; `git checkout -- assets/weights` restores them).
+# The tree and .whl must fit the 64 MiB a call carries: for an sp call, or any call that does not need the SP
+# networks, move assets/weights/sp_* out of the working tree first (the sp stage makes and installs new ones;
+# `git checkout -- assets/weights` restores them). A call with the shipped SP networks (e.g. `EVAL_COSTS=sp`)
+# follows a call with .whl on the same warm machine and carries nothing: the wheels installed by the first stay.
 # At most 8 files come back from a call: perception returns 5 (two configs, the segmenter's params, the
 # completer's in two parts), sp 3 (two params files and sp_meta.tar.gz), each bench 1, eval 1 (eval.tar.gz).
 # Files come back at most 2 folders below $OUT and 16 MiB each, so weights are flattened and large params are
@@ -26,10 +28,16 @@ stages=" ${STAGES:-perception costs robot} "
 call=${CALL_SECONDS:-570}
 left() { echo $(( call - ($(date +%s) - start) )); }
 quiet() { grep --line-buffered -v -i -e "warp" -e "^WARNING" -e "^$" -e "unstable"; }
+# the wheels go to /tmp/site, which stays while the machine is warm: a call that follows on the same machine needs
+# no .whl in its carry, which leaves room for weights (e.g. the SP networks beside the completer)
+export PYTHONPATH=/tmp/site:$PWD
 if ! python3 -c "import mujoco, flax, optax, trimesh, tyro, rich" 2>/dev/null; then
+  if ! ls .whl/*.whl >/dev/null 2>&1; then
+    echo "error: the dependencies are not installed on this machine and .whl/ is empty: carry [\".whl\"]" >&2
+    exit 1
+  fi
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
 fi
-export PYTHONPATH=/tmp/site:$PWD
 export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
 
 flatten() {  # flatten <checkpoint dir> <target dir>: config.json + params (split when over 15 MB)
