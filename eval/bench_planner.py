@@ -44,6 +44,8 @@ class Args:
     """Include motion planning of the final plan (off: regrasp planning time only)."""
     feasibility: str = "lazy"
     """Feasibility mode of the planner: lazy or eager."""
+    pipeline: bool = True
+    """Draw the next iteration while the host searches (PlannerConfig.pipeline; --no-pipeline: sequential)."""
     seed: int = 0
     quick: bool = False
     """Small sizes for a smoke run (1 object, 3 iterations, 100 grasps, M = 8)."""
@@ -74,6 +76,7 @@ def main(args: Args) -> None:
         temporary_places_per_iteration=args.places,
         motion_planning=args.motion,
         feasibility=args.feasibility,
+        pipeline=args.pipeline,
     )
     names = [args.categories[i % len(args.categories)] for i in range(args.objects)]
     rejections = []

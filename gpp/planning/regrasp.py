@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Literal, NamedTuple, Protocol
 
 import jax
@@ -206,6 +207,11 @@ class PlannerConfig:
     # see docs/planning.md); "eager": fill every new entry each iteration, as Algorithm 1 is written.
     feasibility: str = "lazy"
     feasibility_batch: int = 256  # entries per batched feasibility call in lazy mode (static shape; ours)
+    # ours: from the second iteration on, draw and score an object's next iteration in a worker thread while
+    # the host searches the current graph (the draws use only the object's own keys and sampler state, so the
+    # plans are the ones of the sequential loop, tested); a draw made for an object that then stops early is
+    # discarded. False: the sequential loop.
+    pipeline: bool = True
 
     def __post_init__(self) -> None:
         for name in ("iterations", "grasps_per_iteration", "max_depth"):
@@ -525,25 +531,52 @@ def plan_regrasp(
             )
         )
 
-    for iteration in range(n_iter):
-        key, iteration_key = jax.random.split(key)
-        if all(og.done for og in graphs):
-            break
-        object_keys = jax.random.split(iteration_key, len(graphs))
-        for og, object_key in zip(graphs, object_keys, strict=True):
-            if og.done:
-                continue
-            _grow(og, object_key, components, config, stats)
-            og.iterations = iteration + 1
-            result = _resolve(og, components, config, stats)
-            og.result = result
-            start = time.perf_counter()
-            bound = og.graph().lower_bound(og.grasp_valid[: og.rows_used])
-            if result.found and (weights.first_plan or (config.early_stop and result.cost <= bound + 1e-9)):
-                og.done = True
-            stats.host += time.perf_counter() - start
-        if progress is not None:
-            progress(iteration + 1, n_iter)
+    object_keys: list[jax.Array] = []  # per iteration: one key per object, split as the sequential loop did
+
+    def keys_of(iteration: int) -> jax.Array:
+        nonlocal key
+        while len(object_keys) <= iteration:
+            key, iteration_key = jax.random.split(key)
+            object_keys.append(jax.random.split(iteration_key, len(graphs)))
+        return object_keys[iteration]
+
+    # the pipeline's worker: one thread, so each object's draws run in iteration order
+    worker = ThreadPoolExecutor(1, "gpp-draw") if config.pipeline and n_iter > 2 else None
+    pending: dict[int, Future] = {}  # object position -> the draw of its next iteration
+    try:
+        for iteration in range(n_iter):
+            if all(og.done for og in graphs):
+                break
+            for position, og in enumerate(graphs):
+                if og.done:
+                    continue
+                future = pending.pop(position, None)
+                if future is not None:
+                    draw = future.result()
+                else:
+                    draw = _draw(og, keys_of(iteration)[position], components, config)
+                _grow(og, draw, components, config, stats)
+                og.iterations = iteration + 1
+                if worker is not None and 1 <= iteration < n_iter - 1:
+                    pending[position] = worker.submit(
+                        _draw, og, keys_of(iteration + 1)[position], components, config
+                    )
+                result = _resolve(og, components, config, stats)
+                og.result = result
+                start = time.perf_counter()
+                bound = og.graph().lower_bound(og.grasp_valid[: og.rows_used])
+                if result.found and (
+                    weights.first_plan or (config.early_stop and result.cost <= bound + 1e-9)
+                ):
+                    og.done = True
+                stats.host += time.perf_counter() - start
+            if progress is not None:
+                progress(iteration + 1, n_iter)
+    finally:
+        for future in pending.values():  # draws for objects that stopped: not used
+            future.cancel()
+        if worker is not None:
+            worker.shutdown(wait=True)
 
     # Best plan first; motion-plan it, forbidding failed segments and re-searching (Section IV-B).
     reason = "no regrasp plan within the iteration budget"
@@ -712,40 +745,77 @@ def _check_entries(
     stats.counts["feasibility_calls"] += 1
 
 
-def _grow(
-    og: _ObjectGraph, key: jax.Array, components: Components, config: PlannerConfig, stats: _Stats
-) -> None:
-    """UpdateRegraspGraph: sample and score one iteration's new rows and columns (one batched call each);
-    eager mode also checks every new entry, lazy mode leaves them to `_resolve`."""
+class _Draw(NamedTuple):
+    """One iteration's new rows and columns for one object, sampled and scored (`_draw`)."""
+
+    obj_from_hand: np.ndarray  # (n_g, 4, 4); identity where not valid
+    grasp_ok: np.ndarray  # (n_g,) bool
+    places: np.ndarray  # (n_t, 4, 4) world_from_obj; the start placement where not valid
+    place_ok: np.ndarray  # (n_t,) bool
+    grasp_cost: np.ndarray  # (n_g,)
+    place_cost: np.ndarray  # (n_t,)
+    sampling_s: float
+    scoring_s: float
+
+
+def _draw(og: _ObjectGraph, key: jax.Array, components: Components, config: PlannerConfig) -> _Draw:
+    """Sample and score one iteration's grasps and temporary places (one batched call each). Reads only the
+    object's cloud and start placement, so it can run in the pipeline's worker while the host searches."""
     n_g, n_t = config.grasps_per_iteration, config.temporary_places_per_iteration
     grasp_key, place_key, score_key = jax.random.split(key, 3)
-    obj_from_hand, grasp_ok = _timed(stats, "sampling", components.sample_grasps, grasp_key, og.cloud, n_g)
     start = time.perf_counter()
-    obj_from_hand = np.asarray(obj_from_hand, dtype=np.float64).reshape(n_g, 4, 4)
+    obj_from_hand, grasp_ok = jax.block_until_ready(components.sample_grasps(grasp_key, og.cloud, n_g))
     grasp_ok = np.asarray(grasp_ok, dtype=bool).reshape(n_g)
+    obj_from_hand = np.asarray(obj_from_hand, dtype=np.float64).reshape(n_g, 4, 4)
+    obj_from_hand = np.where(grasp_ok[:, None, None], obj_from_hand, np.eye(4))
+    places, place_ok = np.zeros((0, 4, 4)), np.zeros(0, dtype=bool)
+    if n_t:
+        places, place_ok = jax.block_until_ready(components.sample_places(place_key, og.cloud, n_t))
+        place_ok = np.asarray(place_ok, dtype=bool).reshape(n_t)
+        places = np.asarray(places, dtype=np.float64).reshape(n_t, 4, 4)
+        places = np.where(place_ok[:, None, None], places, og.column_poses[0])
+    sampled = time.perf_counter()
+    grasp_cost, place_cost = jax.block_until_ready(
+        components.score(score_key, og.cloud, obj_from_hand, places)
+    )
+    return _Draw(
+        obj_from_hand,
+        grasp_ok,
+        places,
+        place_ok,
+        grasp_cost,
+        place_cost,
+        sampled - start,
+        time.perf_counter() - sampled,
+    )
+
+
+def _grow(
+    og: _ObjectGraph, draw: _Draw, components: Components, config: PlannerConfig, stats: _Stats
+) -> None:
+    """UpdateRegraspGraph: add one iteration's drawn rows and columns with their costs; eager mode also
+    checks every new entry, lazy mode leaves them to `_resolve`."""
+    n_g, n_t = config.grasps_per_iteration, config.temporary_places_per_iteration
+    stats.parts["sampling"] += draw.sampling_s
+    stats.parts["scoring"] += draw.scoring_s
+    stats.accelerator += draw.sampling_s + draw.scoring_s
+    start = time.perf_counter()
     r0, r1 = og.rows_used, og.rows_used + n_g
     c0, c1 = 1 + og.temporary_used, 1 + og.temporary_used + n_t
-    og.obj_from_hand[r0:r1] = np.where(grasp_ok[:, None, None], obj_from_hand, np.eye(4))
-    og.grasp_valid[r0:r1] = grasp_ok
+    og.obj_from_hand[r0:r1] = draw.obj_from_hand
+    og.grasp_valid[r0:r1] = draw.grasp_ok
     stats.counts["grasps_sampled"] += n_g
-    stats.counts["grasps_valid"] += int(grasp_ok.sum())
-    stats.host += time.perf_counter() - start
+    stats.counts["grasps_valid"] += int(draw.grasp_ok.sum())
     if n_t:
-        places, place_ok = _timed(stats, "sampling", components.sample_places, place_key, og.cloud, n_t)
-        places = np.asarray(places, dtype=np.float64).reshape(n_t, 4, 4)
-        place_ok = np.asarray(place_ok, dtype=bool).reshape(n_t)
-        og.column_poses[c0:c1] = np.where(place_ok[:, None, None], places, og.column_poses[0])
-        og.column_valid[c0:c1] = place_ok
+        og.column_poses[c0:c1] = draw.places
+        og.column_valid[c0:c1] = draw.place_ok
         stats.counts["places_sampled"] += n_t
-        stats.counts["places_valid"] += int(place_ok.sum())
-    new_grasps, new_places = og.obj_from_hand[r0:r1], og.column_poses[c0:c1]
-    grasp_cost, place_cost = _timed(
-        stats, "scoring", components.score, score_key, og.cloud, new_grasps, new_places
-    )
-    start = time.perf_counter()
-    og.grasp_cost[r0:r1] = np.where(grasp_ok, _check_costs(grasp_cost, n_g, "grasp"), 0.0)
+        stats.counts["places_valid"] += int(draw.place_ok.sum())
+    og.grasp_cost[r0:r1] = np.where(draw.grasp_ok, _check_costs(draw.grasp_cost, n_g, "grasp"), 0.0)
     if n_t:
-        og.place_cost[c0:c1] = np.where(og.column_valid[c0:c1], _check_costs(place_cost, n_t, "place"), 0.0)
+        og.place_cost[c0:c1] = np.where(
+            og.column_valid[c0:c1], _check_costs(draw.place_cost, n_t, "place"), 0.0
+        )
     og.rows_used, og.temporary_used = r1, og.temporary_used + n_t
     sampled_columns = og.column_valid.copy()
     sampled_columns[1 + og.temporary_used : 1 + og.n_temporary] = False

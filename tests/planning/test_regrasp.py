@@ -231,3 +231,55 @@ def test_lazy_feasibility_calls_have_one_static_shape():
         plan_regrasp([box_object()], [(goal, 0.0, 0)], np.zeros((0, 3)), components, config, key=2)
     assert len(shapes) > 2
     assert set(shapes) == {((24, 4, 4), (1, 4, 4))}
+
+
+def test_the_pipeline_gives_the_plans_of_the_sequential_loop():
+    # Several objects (one that stops early, one that never plans) and a sampler whose draws depend on how
+    # often it was called for the same cloud, as the real sampler's acceptance memory does: the pipeline must
+    # keep each object's draws in iteration order and give exactly the sequential loop's plans.
+    def prob(theta):
+        return 0.2 + 0.79 * np.abs(np.sin(theta))
+
+    def stateful(components):
+        calls: dict[int, int] = {}
+        base = components.sample_grasps
+
+        def sample_grasps(key, cloud, n):
+            calls[id(cloud.points)] = calls.get(id(cloud.points), 0) + 1
+            poses, valid = base(key, cloud, n)
+            return poses, valid & (np.arange(n) % (1 + calls[id(cloud.points)] % 3) == 0)
+
+        return dataclasses.replace(components, sample_grasps=sample_grasps), calls
+
+    boxes = [box_object(0.35, -0.1, seed=1), box_object(0.40, 0.1, seed=2), box_object(0.45, 0.0, seed=3)]
+    goals = [
+        (upright_at(3.0, 0.0), 0.0, 0),
+        (on_side_at(*CANONICAL_GOAL_XY), 0.0, 1),
+        (upright_at(-0.3, 0.2), 1.0, 2),
+    ]
+    config = dataclasses.replace(SMALL, iterations=6, grasps_per_iteration=24)
+    for cost in ("mc", "step"):
+        plans, calls = {}, {}
+        for pipeline in (False, True):
+            components, calls[pipeline] = stateful(make_components(cost, grasp_prob=prob, step=1e-3))
+            plans[pipeline] = plan_regrasp(
+                boxes,
+                goals,
+                np.zeros((0, 3)),
+                components,
+                dataclasses.replace(config, pipeline=pipeline),
+                key=5,
+            )
+        sequential, pipelined = plans[False], plans[True]
+        assert sequential.found and pipelined.found
+        assert pipelined.cost == sequential.cost
+        assert pipelined.object_index == sequential.object_index
+        assert pipelined.diagnostics.iterations == sequential.diagnostics.iterations
+        assert [s.grasp_index for s in pipelined.steps] == [s.grasp_index for s in sequential.steps]
+        assert [s.column_index for s in pipelined.steps] == [s.column_index for s in sequential.steps]
+        for a, b in zip(pipelined.steps, sequential.steps, strict=True):
+            np.testing.assert_array_equal(a.world_from_hand, b.world_from_hand)
+        # the pipeline may draw one iteration ahead for an object that then stopped, never more (the
+        # objects' first calls come in object order in both runs)
+        extra = np.array(list(calls[True].values())) - np.array(list(calls[False].values()))
+        assert set(extra.tolist()) <= {0, 1}
