@@ -51,6 +51,9 @@ class Args:
     """plan: execute every pick-and-place of a plan before re-sensing; first: only the first (MPC)."""
     backend: str = "auto"
     """Physics backend: auto (mjx on GPU, C MuJoCo on CPU), mjx or mujoco."""
+    obstacle_min_certainty: float = 0.0
+    """Leave other objects' completed points with completion certainty below this out of the planner's
+    obstacles (ours; 0: every point is an obstacle, the reference rule)."""
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds
@@ -117,6 +120,7 @@ def run(args: Args) -> int:
             max_cycles=args.cycles,
             motion_planning=not args.no_motion,
             execution=args.execution,
+            obstacle_min_certainty=args.obstacle_min_certainty,
         )
         for cost in _names(args.cost, "cost")
         for mode in _names(args.perception, "perception")

@@ -86,6 +86,9 @@ class EpisodeConfig:
     # m, the grasp sampler's hand boxes grown by this against its own object's cloud (GraspSamplerConfig:
     # half the 5 mm voxel, the reference code's cubes); 0 tests voxel centroids as points
     grasp_collision_margin: float = 0.0025
+    # PlannerConfig.obstacle_min_certainty: other objects' completed points less certain than this are not
+    # obstacles (ours; 0 = every point, DESIGN.md's rule)
+    obstacle_min_certainty: float = 0.0
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -104,6 +107,8 @@ class EpisodeConfig:
             raise GppError("temporary_places_per_iteration must be >= 0")
         if self.grasp_collision_margin < 0:
             raise GppError(f"grasp_collision_margin must be >= 0, got {self.grasp_collision_margin}")
+        if not 0.0 <= self.obstacle_min_certainty <= 1.0:
+            raise GppError(f"obstacle_min_certainty must be in [0, 1], got {self.obstacle_min_certainty}")
         if self.cloud_points < 16:
             raise GppError(f"cloud_points must be >= 16, got {self.cloud_points}")
 
@@ -115,6 +120,9 @@ class EpisodeConfig:
     def results_config(self, seed: int) -> dict[str, Any]:
         """The JSON dict naming this configuration in results files (its key groups and resumes episodes)."""
         out = dataclasses.asdict(self)
+        for name in _KEYED_ONLY_WHEN_SET:  # fields added later: older results files keep resuming
+            if out[name] == _DEFAULTS[name]:
+                out.pop(name)
         out["split"] = f"objects:{self.objects_dir}" if self.objects_dir is not None else self.split
         out.pop("objects_dir")
         out["task_weight"] = self.goal_weight()
@@ -138,6 +146,7 @@ class EpisodeConfig:
                 else self.temporary_places_per_iteration
             ),
             motion_planning=self.motion_planning,
+            obstacle_min_certainty=self.obstacle_min_certainty,
         )
 
     def cycles(self) -> int:
@@ -216,6 +225,11 @@ def task_cost_config(task_config: Any) -> Any:
     )
     return dataclasses.replace(CostConfig(), antipodal=antipodal, mc=mc)
 
+
+# EpisodeConfig fields added after results files were first written: left out of the results key while at
+# their default, so the keys (and resumption) of earlier runs are unchanged
+_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty",)
+_DEFAULTS = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 
 _MOTION_LOCK = threading.Lock()
 

@@ -203,6 +203,9 @@ class PlannerConfig:
     motion_planning: bool = True  # check the plan with the motion planner, Section IV-B
     max_motion_failures: int = 25  # forbidden segments before giving up on an object (ours)
     exclude_moved_object: bool = True  # the moved object is not its own obstacle (ours)
+    # ours, off by default (DESIGN.md: every obstacle point counts): the other objects' points whose
+    # completion certainty Ubar is below this are left out of the obstacles (sensed points have Ubar = 1)
+    obstacle_min_certainty: float = 0.0
     # "lazy": check a regrasp-graph entry only when a candidate plan uses it (ours; same plans as "eager",
     # see docs/planning.md); "eager": fill every new entry each iteration, as Algorithm 1 is written.
     feasibility: str = "lazy"
@@ -225,6 +228,10 @@ class PlannerConfig:
             )
         if self.feasibility_batch < 1:
             raise GppError("PlannerConfig.feasibility_batch must be >= 1")
+        if not 0.0 <= self.obstacle_min_certainty <= 1.0:
+            raise GppError(
+                f"PlannerConfig.obstacle_min_certainty must be in [0, 1], got {self.obstacle_min_certainty}"
+            )
         if self.heuristic not in search.HEURISTICS:
             raise GppError(
                 f"unknown heuristic {self.heuristic!r}; valid heuristics: {', '.join(search.HEURISTICS)}"
@@ -454,10 +461,18 @@ def _as_goals(goals: Sequence[GoalLike | tuple]) -> list[PlanGoal]:
 
 
 def _obstacles_for(
-    objects: Sequence[ObjectToPlan], index: int, obstacles: np.ndarray, exclude: bool
+    objects: Sequence[ObjectToPlan],
+    index: int,
+    obstacles: np.ndarray,
+    exclude: bool,
+    min_certainty: float = 0.0,
 ) -> np.ndarray:
+    """The obstacle points of object `index`: the scene's others plus the objects' clouds (not its own if
+    `exclude`), without the points whose completion certainty is below `min_certainty`."""
     parts = [np.asarray(obstacles, dtype=np.float32).reshape(-1, 3)]
-    parts += [o.cloud for i, o in enumerate(objects) if not (exclude and i == index)]
+    parts += [
+        o.cloud[o.uncertainty >= min_certainty] for i, o in enumerate(objects) if not (exclude and i == index)
+    ]
     return np.concatenate(parts, axis=0)
 
 
@@ -513,7 +528,9 @@ def plan_regrasp(
             _ObjectGraph(
                 object_index=index,
                 cloud=obj.in_object_frame(),
-                obstacles=_obstacles_for(objects, index, obstacles, config.exclude_moved_object),
+                obstacles=_obstacles_for(
+                    objects, index, obstacles, config.exclude_moved_object, config.obstacle_min_certainty
+                ),
                 goal_indices=goal_indices,
                 obj_from_hand=np.tile(np.eye(4), (g_max, 1, 1)),
                 grasp_valid=np.zeros(g_max, dtype=bool),

@@ -82,6 +82,13 @@ def test_results_config_names_the_configuration_and_seed():
     key = config.results_config(3)
     assert key["split"] == "objects:/data/meshes" and key["seed"] == 3 and "objects_dir" not in key
     json.dumps(key)  # JSON-ready
+    # a field added later is keyed only when set, so earlier results files keep their keys
+    assert "obstacle_min_certainty" not in key
+    set_key = ep.EpisodeConfig(obstacle_min_certainty=0.5).results_config(3)
+    assert set_key["obstacle_min_certainty"] == 0.5
+    assert ep.EpisodeConfig(obstacle_min_certainty=0.5).planner_config().obstacle_min_certainty == 0.5
+    with pytest.raises(GppError, match="obstacle_min_certainty"):
+        ep.EpisodeConfig(obstacle_min_certainty=1.5)
 
 
 def test_episode_seeds_depend_on_seed_and_index_only():

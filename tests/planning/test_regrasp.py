@@ -283,3 +283,22 @@ def test_the_pipeline_gives_the_plans_of_the_sequential_loop():
         # objects' first calls come in object order in both runs)
         extra = np.array(list(calls[True].values())) - np.array(list(calls[False].values()))
         assert set(extra.tolist()) <= {0, 1}
+
+
+def test_uncertain_completed_points_can_be_left_out_of_the_obstacles():
+    from gpp.planning.regrasp import ObjectToPlan, _obstacles_for
+
+    cloud = np.arange(24, dtype=np.float32).reshape(8, 3)
+    certainty = np.array([1.0, 0.9, 0.6, 0.5, 0.4, 0.1, 1.0, 0.0])
+    others = [
+        ObjectToPlan(cloud, np.ones_like(cloud), certainty),
+        ObjectToPlan(cloud + 100, np.ones_like(cloud), certainty),
+    ]
+    table = np.zeros((2, 3))
+    everything = _obstacles_for(others, 0, table, exclude=True)
+    assert len(everything) == 2 + 8  # the table and the other object, every point (the reference rule)
+    kept = _obstacles_for(others, 0, table, exclude=True, min_certainty=0.5)
+    np.testing.assert_array_equal(kept[2:], cloud[certainty >= 0.5] + 100)
+    assert len(kept) == 2 + 5
+    with pytest.raises(GppError, match="obstacle_min_certainty"):
+        PlannerConfig(obstacle_min_certainty=-0.1)
