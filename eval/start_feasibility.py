@@ -51,6 +51,7 @@ def main(args: Args) -> None:
     from gpp.robot.feasibility import Infeasible, feasibility_matrix_detailed
     from gpp.robot.kinematics import HOME_Q
     from gpp.sensor.camera import render_clouds
+    from gpp.transforms import np_apply
 
     config = EpisodeConfig(
         task="canonical", perception=args.perception, split=args.split, motion_planning=False
@@ -70,9 +71,7 @@ def main(args: Args) -> None:
     for index in range(args.episodes):
         ep = runner._start(index)
         cycle = runner._perceive(ep, render_clouds([ep.current_scene()], runner.camera)[0])
-        truth = [
-            pts @ pose[:3, :3].T + pose[:3, 3] for pose, pts in zip(ep.poses(), ep.gt_points, strict=True)
-        ]
+        truth = [np_apply(pose, pts) for pose, pts in zip(ep.poses(), ep.gt_points, strict=True)]
         for k, obj in enumerate(cycle.objects):
             n_objects += 1
             hands, ok = sample_grasps(jax.random.key(1000 * index + k), obj.in_object_frame(), args.grasps)

@@ -435,10 +435,15 @@ class _Stats:
         )
 
 
-def _timed(stats: _Stats, part: str, fn: Callable, *args: Any) -> Any:
+def _blocked(fn: Callable, *args: Any) -> tuple[Any, float]:
+    """fn(*args) waited for until ready, and the seconds it took."""
     start = time.perf_counter()
     out = jax.block_until_ready(fn(*args))
-    elapsed = time.perf_counter() - start
+    return out, time.perf_counter() - start
+
+
+def _timed(stats: _Stats, part: str, fn: Callable, *args: Any) -> Any:
+    out, elapsed = _blocked(fn, *args)
     stats.accelerator += elapsed
     stats.parts[part] += elapsed
     return out
@@ -780,31 +785,21 @@ def _draw(og: _ObjectGraph, key: jax.Array, components: Components, config: Plan
     object's cloud and start placement, so it can run in the pipeline's worker while the host searches."""
     n_g, n_t = config.grasps_per_iteration, config.temporary_places_per_iteration
     grasp_key, place_key, score_key = jax.random.split(key, 3)
-    start = time.perf_counter()
-    obj_from_hand, grasp_ok = jax.block_until_ready(components.sample_grasps(grasp_key, og.cloud, n_g))
+    (obj_from_hand, grasp_ok), sampling_s = _blocked(components.sample_grasps, grasp_key, og.cloud, n_g)
     grasp_ok = np.asarray(grasp_ok, dtype=bool).reshape(n_g)
     obj_from_hand = np.asarray(obj_from_hand, dtype=np.float64).reshape(n_g, 4, 4)
     obj_from_hand = np.where(grasp_ok[:, None, None], obj_from_hand, np.eye(4))
     places, place_ok = np.zeros((0, 4, 4)), np.zeros(0, dtype=bool)
     if n_t:
-        places, place_ok = jax.block_until_ready(components.sample_places(place_key, og.cloud, n_t))
+        (places, place_ok), place_s = _blocked(components.sample_places, place_key, og.cloud, n_t)
+        sampling_s += place_s
         place_ok = np.asarray(place_ok, dtype=bool).reshape(n_t)
         places = np.asarray(places, dtype=np.float64).reshape(n_t, 4, 4)
         places = np.where(place_ok[:, None, None], places, og.column_poses[0])
-    sampled = time.perf_counter()
-    grasp_cost, place_cost = jax.block_until_ready(
-        components.score(score_key, og.cloud, obj_from_hand, places)
+    (grasp_cost, place_cost), scoring_s = _blocked(
+        components.score, score_key, og.cloud, obj_from_hand, places
     )
-    return _Draw(
-        obj_from_hand,
-        grasp_ok,
-        places,
-        place_ok,
-        grasp_cost,
-        place_cost,
-        sampled - start,
-        time.perf_counter() - sampled,
-    )
+    return _Draw(obj_from_hand, grasp_ok, places, place_ok, grasp_cost, place_cost, sampling_s, scoring_s)
 
 
 def _grow(
