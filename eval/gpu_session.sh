@@ -116,11 +116,14 @@ if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
   [ -n "${EVAL_RESUME:-}" ] && cp "$EVAL_RESUME"/*.jsonl "$OUT/eval/results/" 2>/dev/null
   budget=$(( $(left) - 5 ))
   # EVAL_SHARDS=N splits each cost's column over N processes (`--shard I/N`); a local `gpp eval` with the same
-  # arguments merges the shard files
-  shards=${EVAL_SHARDS:-1}
+  # arguments merges the shard files. A cost written "cost:N" (EVAL_COSTS="sp:8 gq:2") gets its own N: shard
+  # processes skip the episodes of a merged results/<name>.jsonl in EVAL_RESUME, so N may change between calls
   # EVAL_PERCEPTIONS="gt gt-seg" runs each perception mode in its own processes too (leave --perception out
   # of EVAL_ARGS then); unset, EVAL_ARGS says which
-  for cost in ${EVAL_COSTS:-step}; do
+  for entry in ${EVAL_COSTS:-step}; do
+    cost=${entry%%:*}
+    shards=${EVAL_SHARDS:-1}
+    [ "$entry" != "$cost" ] && shards=${entry#*:}
     for perception in ${EVAL_PERCEPTIONS:-_}; do
       perception_args=""
       [ "$perception" != _ ] && perception_args="--perception $perception"

@@ -57,7 +57,8 @@ class Args:
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds
-    in results/ (and runs what they lack)."""
+    in results/ (and runs what they lack). Episodes already in the merged results/<name>.jsonl are skipped,
+    so a column can continue with another N."""
 
 
 def parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -139,7 +140,12 @@ def run(args: Args) -> int:
         only = None
         if shard is not None:
             path = out / "results" / f"{name}.shard-{shard[0]}-of-{shard[1]}.jsonl"
-            only = [e for e in range(args.episodes) if e % shard[1] == shard[0]]
+            # episodes already in the merged file (an earlier run, with this or another shard count) are
+            # skipped, so a column can be re-split over a different number of processes
+            main = out / "results" / f"{name}.jsonl"
+            key = config.results_config(args.seed)
+            done = ResultsLog(main).done_episodes(key) if main.exists() else set()
+            only = [e for e in range(args.episodes) if e % shard[1] == shard[0] and e not in done]
         else:
             parts = sorted(path.parent.glob(f"{name}.shard-*-of-*.jsonl"))
             main_log = ResultsLog(path) if parts else None  # read the main file only when there is a shard

@@ -241,6 +241,11 @@ def test_shards_merge_to_the_unsharded_results(tmp_path, capsys):
         sorted(b.episodes(), key=key), DETERMINISTIC_EPISODE
     )
     assert ResultsLog(results / "canonical_test1_step_gt.jsonl").merge(results / shards[0]) == 0
+    # re-split with another shard count: the episodes of the merged file are skipped
+    again = [a if a != "2" else "3" for a in base]
+    assert cli.main([*again, "--out", str(sharded), "--shard", "0/1"]) == 0
+    resplit = ResultsLog(results / "canonical_test1_step_gt.shard-0-of-1.jsonl")
+    assert [r["episode"] for r in resplit.episodes()] == [2]
     assert parse_shard("3/4") == (3, 4) and parse_shard(None) is None
     for bad in ("4/4", "1", "a/b", "0/0"):
         with pytest.raises(GppError, match="--shard"):
