@@ -58,6 +58,11 @@ class Args:
     anchor: bool = False
     """The issue's anchor instead of the task scene: 6 convex 12-sided cylinders dropped into the packing box,
     every pair colliding (box walls included); env-steps/s only."""
+    mjx_variants: tuple[str, ...] = ()
+    """MJX settings to sweep at each batch after the main rows, each "v=16,i=4,p=-1,c=-1" (hull vertices,
+    solver iterations, max_geom_pairs, max_contact_points; omitted keys keep the main settings): MJX
+    env-steps/s only, with the final object positions' distance from the main settings' after the same steps
+    from the same drop states, so a faster setting that changes the physics shows it."""
 
 
 def _timed(fn, repeat: int = 1) -> float:
@@ -167,6 +172,84 @@ def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: 
     return row
 
 
+VARIANT_KEYS = {"v": "max_hull_vertices", "i": "iterations", "p": "max_geom_pairs", "c": "max_contact_points"}
+
+
+def parse_variant(text: str) -> dict[str, int]:
+    """'v=8,i=4' -> {"max_hull_vertices": 8, "iterations": 4}; unknown keys or values raise ValueError."""
+    fields = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, _, value = part.partition("=")
+        if key not in VARIANT_KEYS or not value.lstrip("-").isdigit():
+            raise ValueError(
+                f"bad MJX variant part {part!r} in {text!r}: use k=int with k in {list(VARIANT_KEYS)}"
+            )
+        fields[VARIANT_KEYS[key]] = int(value)
+    return fields
+
+
+def _object_positions(world: W.World, qpos: np.ndarray) -> np.ndarray:
+    """(B, n_objects, 3) free-joint positions of the objects."""
+    return np.stack([qpos[:, a : a + 3] for a in world.object_qpos_adr], axis=1)
+
+
+def bench_variants(
+    world: W.World,
+    objects,
+    config: S.SceneConfig,
+    variants,
+    qpos: np.ndarray,
+    steps: int,
+    on_gpu: bool,
+    main: dict,
+) -> list[dict]:
+    """MJX env-steps/s for each variant of the world settings, with what it does to the physics after the same
+    steps from the same drop states: the fraction of scenes whose state went non-finite, the fastest object's
+    speed at the end (m/s; near 0 once settled), and how far (mm) the objects end from where the main settings
+    put them (median and 95th percentile; falling objects are chaotic, so any change moves some a lot).
+    main: the main settings' `bench_steps` row (its MJX function is compiled)."""
+    batch = len(qpos)
+    mjx_config = P.PhysicsConfig("mjx")
+    qvel = np.zeros((batch, world.model.nv))
+    base_state = P.simulate(world.model, qpos, qvel, steps, mjx_config)
+    base = _object_positions(world, base_state[0])
+    rows = []
+    for text in ("", *variants):  # "": the main settings, measured by bench_steps
+        world_config = dataclasses.replace(config.world_config(), **parse_variant(text))
+        row = {
+            "batch": batch,
+            "variant": text or "main",
+            **{k: getattr(world_config, k) for k in VARIANT_KEYS.values()},
+        }
+        if text:
+            variant = W.build_world(objects, world.fixtures, world_config)
+            start = time.perf_counter()
+            final = P.simulate(variant.model, qpos, qvel, steps, mjx_config)
+            row["mjx_compile_s"] = time.perf_counter() - start
+            repeats = 2 if on_gpu else 1
+            row["mjx"] = (
+                batch
+                * steps
+                / _timed(lambda m=variant.model: P.simulate(m, qpos, qvel, steps, mjx_config), repeats)
+            )
+        else:
+            variant, final = world, base_state
+            row["mjx_compile_s"], row["mjx"] = main["mjx_compile_s"], main["mjx"]
+        row["vs_main"] = row["mjx"] / main["mjx"]
+        finite = np.isfinite(final[0]).all(axis=1) & np.isfinite(final[1]).all(axis=1)
+        row["nonfinite_scenes"] = float(1 - finite.mean())
+        speeds = np.stack([final[1][:, a : a + 3] for a in variant.object_qvel_adr], axis=1)
+        row["max_speed_m_s"] = (
+            float(np.linalg.norm(speeds[finite], axis=-1).max()) if finite.any() else np.nan
+        )
+        moved = 1000 * np.linalg.norm(_object_positions(variant, final[0]) - base, axis=-1)[finite]
+        row["moved_median_mm"] = float(np.median(moved)) if moved.size else np.nan
+        row["moved_p95_mm"] = float(np.percentile(moved, 95)) if moved.size else np.nan
+        rows.append(row)
+        print(_table("MJX variants", rows[-1:], list(rows[-1])), flush=True)
+    return rows
+
+
 def bench_settle(objects, args: Args, config: S.SceneConfig, batch: int, mjx: bool) -> tuple[dict, list]:
     row: dict = {"batch": batch}
     group = dataclasses.replace(config, scenes_per_object_set=batch)
@@ -259,7 +342,9 @@ def main(args: Args) -> None:
         "measured_steps": steps,
     }
     print(json.dumps(setup, indent=1))
-    step_rows, settle_rows, sensor_rows = [], [], []
+    for text in args.mjx_variants:  # a typo fails here, not after the main rows
+        parse_variant(text)
+    step_rows, settle_rows, sensor_rows, variant_rows = [], [], [], []
     settled: list = []
 
     def write() -> None:  # after every batch, so a run cut short keeps the batches it finished
@@ -268,6 +353,7 @@ def main(args: Args) -> None:
             "env_steps_per_s": step_rows,
             "scenes_settled_per_s": settle_rows,
             "clouds_rendered_per_s": sensor_rows,
+            "mjx_variants": variant_rows,
         }
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=1))
@@ -280,6 +366,11 @@ def main(args: Args) -> None:
         step_rows.append(bench_steps(world, qpos, steps, args.reference_cap, on_gpu, batch))
         print(_table("env-steps/s", step_rows[-1:], list(step_rows[-1])), flush=True)
         write()
+        if args.mjx_variants:
+            variant_rows += bench_variants(
+                world, objects, config, args.mjx_variants, qpos, steps, on_gpu, step_rows[-1]
+            )
+            write()
         if args.anchor:
             continue
         row, scenes = bench_settle(objects, args, config, batch, mjx_settle)
@@ -291,6 +382,8 @@ def main(args: Args) -> None:
         write()
     print()
     print(_table("env-steps/s", step_rows, list(step_rows[0])))
+    if variant_rows:
+        print(_table("MJX variants", variant_rows, list(variant_rows[0])))
     if settle_rows:
         print(_table("scenes settled/s", settle_rows, list(settle_rows[-1])))
         print(_table("clouds rendered/s", sensor_rows, list(sensor_rows[0])))
