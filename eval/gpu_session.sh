@@ -114,6 +114,9 @@ if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
   # of earlier calls; the episodes in them are skipped, so a column grows across calls
   mkdir -p "$OUT/eval/results"
   [ -n "${EVAL_RESUME:-}" ] && cp "$EVAL_RESUME"/*.jsonl "$OUT/eval/results/" 2>/dev/null
+  # and the JSON lines of earlier calls on this warm machine (kept in /tmp/gpp_eval_results), so a follow-up
+  # call continues without a round trip through the local machine (shard files of another N are skipped too)
+  cp /tmp/gpp_eval_results/*.jsonl "$OUT/eval/results/" 2>/dev/null
   budget=$(( $(left) - 5 ))
   # EVAL_SHARDS=N splits each cost's column over N processes (`--shard I/N`); a local `gpp eval` with the same
   # arguments merges the shard files. A cost written "cost:N" (EVAL_COSTS="sp:8 gq:2") gets its own N: shard
@@ -140,6 +143,7 @@ if [[ $stages == *" eval "* ]] && [ "$(left)" -gt 30 ]; then
   for log in "$OUT"/eval_*_0.log; do tail -c 600 "$log" | quiet; echo; done
   echo "eval wall ${eval_start}..$(date +%s): $(( $(date +%s) - eval_start )) s"
   wc -l "$OUT"/eval/results/*.jsonl
+  mkdir -p /tmp/gpp_eval_results && cp "$OUT"/eval/results/*.jsonl /tmp/gpp_eval_results/
   # at most 8 files come back from a call: the results, summaries and logs travel as one archive
   # (unpack with `tar xzf eval.tar.gz`; the JSON lines resume a local run of the same configuration)
   tar czf "$OUT/eval.tar.gz" -C "$OUT" eval $(cd "$OUT" && ls eval_*.log) && rm -rf "$OUT"/eval "$OUT"/eval_*.log

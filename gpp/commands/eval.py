@@ -57,8 +57,8 @@ class Args:
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds
-    in results/ (and runs what they lack). Episodes already in the merged results/<name>.jsonl are skipped,
-    so a column can continue with another N."""
+    in results/ (and runs what they lack). Episodes already in results/<name>.jsonl or in the shard files
+    of another N are skipped, so a column can continue with another N."""
 
 
 def parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -140,11 +140,13 @@ def run(args: Args) -> int:
         only = None
         if shard is not None:
             path = out / "results" / f"{name}.shard-{shard[0]}-of-{shard[1]}.jsonl"
-            # episodes already in the merged file (an earlier run, with this or another shard count) are
-            # skipped, so a column can be re-split over a different number of processes
-            main = out / "results" / f"{name}.jsonl"
+            # episodes already in the merged file or in other shard files (an earlier run with another shard
+            # count) are skipped, so a column can be re-split over a different number of processes; the
+            # files are only read here (a sibling shard of this run writes its own, disjoint episodes)
             key = config.results_config(args.seed)
-            done = ResultsLog(main).done_episodes(key) if main.exists() else set()
+            others = [out / "results" / f"{name}.jsonl", *path.parent.glob(f"{name}.shard-*-of-*.jsonl")]
+            others = [p for p in others if p != path and p.exists()]
+            done = set().union(*(ResultsLog(p).done_episodes(key) for p in others))
             only = [e for e in range(args.episodes) if e % shard[1] == shard[0] and e not in done]
         else:
             parts = sorted(path.parent.glob(f"{name}.shard-*-of-*.jsonl"))

@@ -7,6 +7,7 @@ compile time dominates; the other tasks' end-to-end episodes are in test_episode
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -246,6 +247,14 @@ def test_shards_merge_to_the_unsharded_results(tmp_path, capsys):
     assert cli.main([*again, "--out", str(sharded), "--shard", "0/1"]) == 0
     resplit = ResultsLog(results / "canonical_test1_step_gt.shard-0-of-1.jsonl")
     assert [r["episode"] for r in resplit.episodes()] == [2]
+    # ... and so are those of shard files of another count that were never merged
+    other = tmp_path / "other" / "results"
+    other.mkdir(parents=True)
+    for name in shards + ["canonical_test1_step_gt.shard-0-of-1.jsonl"]:
+        shutil.copy(results / name, other / name)
+    four = [*base[:1], "--episodes", "4", *base[3:], "--out", str(other.parent)]
+    assert cli.main([*four, "--shard", "0/2"]) == 0  # episode 2 is in the 0-of-1 file: nothing runs
+    assert [r["episode"] for r in ResultsLog(other / shards[0]).episodes()] == [0]
     assert parse_shard("3/4") == (3, 4) and parse_shard(None) is None
     for bad in ("4/4", "1", "a/b", "0/0"):
         with pytest.raises(GppError, match="--shard"):
