@@ -92,7 +92,9 @@ sp_cost=""
 [ -f assets/weights/sp_grasp/default/config.json ] && sp_cost=sp
 # largest batch first: each batch size pays its own MJX compilation (about 50 s), and JSON is written per batch
 # shellcheck disable=SC2086
-bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-vertices 16 --iterations 4
+# SIM_VARIANTS="v=8 v=12 c=16": MJX settings swept at each batch after its main row (eval/bench_sim.py)
+bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-vertices 16 --iterations 4 \
+  ${SIM_VARIANTS:+--mjx-variants $SIM_VARIANTS}
 bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # all costs jitted, then the NumPy-reference planner on the cheap-to-reference costs (mc's loop: ~7 s/iteration)
 bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
