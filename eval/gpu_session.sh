@@ -98,7 +98,7 @@ bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-
 bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # all costs jitted, then the NumPy-reference planner on the cheap-to-reference costs (mc's loop: ~7 s/iteration)
 bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
-bench planner 45 _ref --objects 1 --costs step gq cu
+bench planner "${PLANNER_REF_S:-45}" _ref --objects 1 --costs step gq cu  # PLANNER_REF_S=0 skips it
 bench episodes "${EPISODES_S:-150}" "" --episodes "${EPISODES_N:-32}" --batch 16 --iterations 20 --grasps 500 \
   --places 3
 bench costs 60 "" --throughput-grasps 10000 --throughput-samples 256 --reference-fraction 0.1 --no-normals \
