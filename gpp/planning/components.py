@@ -94,14 +94,16 @@ def _bucket(n: int) -> int:
 
 def _chunked(fn: Any, poses: np.ndarray, chunk: int, *args: Any) -> np.ndarray:
     """fn(*args, poses) over (B, 4, 4) float32 poses in calls of exactly `chunk` poses (the last padded
-    with identities), so that the jitted fn compiles once. -> (B,) bool."""
+    with identities), so that the jitted fn compiles once. -> (B,) bool. Every chunk is dispatched before
+    the first answer is read, so an accelerator runs them back to back with one wait instead of one per
+    chunk."""
     out = []
     for start in range(0, len(poses), chunk):
         block = poses[start : start + chunk]
         if len(block) < chunk:
             block = np.concatenate([block, np.tile(np.eye(4, dtype=np.float32), (chunk - len(block), 1, 1))])
-        out.append(np.asarray(fn(*args, block)))
-    return np.concatenate(out)[: len(poses)] if out else np.zeros(0, bool)
+        out.append(fn(*args, block))
+    return np.concatenate([np.asarray(o) for o in out])[: len(poses)] if out else np.zeros(0, bool)
 
 
 def check_grasp_poses(
