@@ -137,13 +137,13 @@ def run(args: Args) -> int:
         split = "objects" if config.objects_dir is not None else config.split
         name = f"{config.task}_{split}_{config.cost}_{config.perception}".replace("+", "-")
         path = out / "results" / f"{name}.jsonl"
+        key = config.results_config(args.seed)
         only = None
         if shard is not None:
             path = out / "results" / f"{name}.shard-{shard[0]}-of-{shard[1]}.jsonl"
             # episodes already in the merged file or in other shard files (an earlier run with another shard
             # count) are skipped, so a column can be re-split over a different number of processes; the
             # files are only read here (a sibling shard of this run writes its own, disjoint episodes)
-            key = config.results_config(args.seed)
             others = [out / "results" / f"{name}.jsonl", *path.parent.glob(f"{name}.shard-*-of-*.jsonl")]
             others = [p for p in others if p != path and p.exists()]
             done = set().union(*(ResultsLog(p).done_episodes(key) for p in others))
@@ -171,7 +171,6 @@ def run(args: Args) -> int:
             only=only,
         )
         log = ResultsLog(path)
-        key = config.results_config(args.seed)
         episodes = [e for e in log.episodes(key) if e["episode"] < args.episodes]
         done = {e["episode"] for e in episodes}
         steps = [s for s in log.steps(key) if s["episode"] in done]
