@@ -54,6 +54,11 @@ class BottlesConfig(TaskConfig):
     coaster_max_height: float = 0.025  # m above the table: coasters are <= 0.020 tall, lying bottles >= 0.030
     end_slab: float = 0.005  # m, slab at each end of the axis whose cross-section is compared; reference code
     min_end_points: int = 3  # points an end slab must hold (the slab widens by end_slab until it does)
+    # Ours: each end slab is at least this fraction of the bottle's length along its axis (0: the reference's
+    # 5 mm slabs). On completed clouds a 5 mm slab holds a few noisy points; with a quarter of the length
+    # the ends of well-aligned bottles were swapped 3-7 % of the time instead of 10-20 % (eval/bottle_axes.py,
+    # 60 scenes x 2 seeds, gt-seg and full perception; no swap on true surfaces either way).
+    end_fraction: float = 0.25
     coaster_cluster_radius: float = 0.01  # m, linking distance when clustering low obstacle points
     min_coaster_points: int = 20  # smallest obstacle cluster taken for a coaster
     # Judges (DESIGN.md).
@@ -144,8 +149,9 @@ def bottle_axis(cloud: np.ndarray, config: BottlesConfig | None = None) -> tuple
     """Bottom-to-top unit axis (3,) of a bottle cloud and its bottom centre (3,), world frame [m].
 
     The axis is the principal direction of the points; the bottom is the end whose slab of points (within
-    `end_slab` of the extreme, widened until it holds `min_end_points`) has the larger cross-section (area
-    of the ellipse of its covariance, as the reference code), so a bottle is found both ways up.
+    `end_slab` of the extreme, or `end_fraction` of the length if that is thicker, widened until it holds
+    `min_end_points`) has the larger cross-section (area of the ellipse of its covariance, as the reference
+    code), so a bottle is found both ways up.
     """
     config = config or default_config()
     cloud = np.asarray(cloud, dtype=np.float64)
@@ -156,7 +162,7 @@ def bottle_axis(cloud: np.ndarray, config: BottlesConfig | None = None) -> tuple
     radial = cloud - centre - along[:, None] * axis
 
     def end(mask_of_width: Any) -> np.ndarray:
-        width = config.end_slab
+        width = max(config.end_slab, config.end_fraction * float(along.max() - along.min()))
         while True:
             mask = mask_of_width(width)
             if mask.sum() >= config.min_end_points or width > along.max() - along.min():

@@ -59,6 +59,20 @@ def test_bottom_found_both_ways_up(upside: float) -> None:
     assert axis[2] < -0.99 and np.linalg.norm(bottom - [0.35, 0.1, TABLE_Z + HEIGHT]) < 0.005
 
 
+def test_thick_end_slabs_survive_a_flared_neck_tip() -> None:
+    """A completion-like cloud whose neck ends in a few wide stray points: the reference's 5 mm slabs take
+    the neck for the wider end and swap the ends; slabs of a quarter of the length do not."""
+    rng = np.random.default_rng(0)
+    angles = rng.uniform(0, 2 * np.pi, 40)
+    flare = np.stack([0.045 * np.cos(angles), 0.045 * np.sin(angles), rng.uniform(0.197, 0.2, 40)], axis=1)
+    model = np.concatenate([_bottle_model(), flare])
+    upright = model + np.array([0.35, 0.1, TABLE_Z])
+    reference = dataclasses.replace(bottles.default_config(), end_fraction=0.0)
+    assert bottles.bottle_axis(upright, reference)[0][2] < -0.99  # swapped by the thin slabs
+    axis, bottom = bottles.bottle_axis(upright)
+    assert axis[2] > 0.99 and np.linalg.norm(bottom - [0.35, 0.1, TABLE_Z]) < 0.005
+
+
 def _check_upright_on(goal, cloud: np.ndarray, coaster: np.ndarray, model: np.ndarray) -> None:
     moved = transform(cloud, goal.world_from_obj)
     top = coaster[:, 2].max()
