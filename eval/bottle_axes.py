@@ -4,7 +4,7 @@ larger cross-section). This measures that estimate against the truth on the star
 episodes, before anything is executed:
 
     python eval/bottle_axes.py --episodes 25 --perception full --out runs/bottle_axes_full.json
-    python eval/bottle_axes.py --episodes 25 --perception full --end-fraction 0 --out runs/bottle_axes_ref.json
+    python eval/bottle_axes.py --episodes 25 --perception full --end-fraction 0 --out runs/axes_ref.json
 
 Per bottle: the angle between the estimated and the true axis (bottom to top; above 90 deg = the ends are
 swapped, the bottle would be put down on its neck), and where the true bottom would land if the upright goal
@@ -35,7 +35,7 @@ class Args:
     split: str = "test1"
     seed: int = 0
     end_fraction: float | None = None
-    """`BottlesConfig.end_fraction` for the estimate (None: the task's; 0: the reference code's 5 mm slabs)."""
+    """`BottlesConfig.end_fraction` (None: the task's; 0: the reference code's 5 mm slabs)."""
 
 
 def landing(axis, bottom, true_pose, target):
