@@ -58,9 +58,7 @@ def main(args: Args) -> None:
     from rich.table import Table
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
-    from gpp.evaluation.episodes import EpisodeConfig, RunOptions, _Runner
-    from gpp.evaluation.results import ResultsLog
-    from gpp.sensor.camera import render_clouds
+    from gpp.evaluation.episodes import EpisodeConfig, perceive_start, start_scene_runner
     from gpp.tasks.bottles import bottle_axis, coasters_from_fixtures, default_config
     from gpp.transforms import np_apply
 
@@ -71,17 +69,10 @@ def main(args: Args) -> None:
         task="bottles", perception=args.perception, split=args.split, motion_planning=False
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    runner = _Runner(
-        config,
-        args.seed,
-        RunOptions(batch=1, workers=1, show_progress=False),
-        ResultsLog(args.out.with_suffix(".unused.jsonl")),
-        None,
-    )
+    runner = start_scene_runner(config, args.seed, args.out.with_suffix(".unused.jsonl"))
     rows = []
     for index in track(range(args.episodes), description="bottle axes"):
-        ep = runner._start(index)
-        cycle = runner._perceive(ep, render_clouds([ep.current_scene()], runner.camera)[0])
+        ep, cycle = perceive_start(runner, index)
         centres, radii = coasters_from_fixtures(ep.scene.fixtures)
         target, radius = centres[0], float(radii[0])
         poses = ep.poses()

@@ -205,8 +205,7 @@ def analyse(args: Args) -> dict:
     from rich.progress import Progress
 
     from gpp.errors import GppError
-    from gpp.evaluation.episodes import EpisodeConfig, RunOptions, _Cycle, _Runner
-    from gpp.evaluation.results import ResultsLog
+    from gpp.evaluation.episodes import EpisodeConfig, _Cycle, start_scene_runner
     from gpp.geometry.grasps import GraspSamplerConfig, sample_grasps
     from gpp.perception.pipeline import depth_image, perceive
     from gpp.planning.components import RobotFeasibility
@@ -218,13 +217,7 @@ def analyse(args: Args) -> dict:
     if bad or not names:
         raise GppError(f"unknown variant(s) {bad}; valid: {', '.join(VARIANTS)}")
     config = EpisodeConfig(task="canonical", perception="gt_seg", split=args.split, motion_planning=False)
-    runner = _Runner(
-        config,
-        args.seed,
-        RunOptions(batch=1, workers=1, show_progress=False),
-        ResultsLog(Path(args.out) / "unused.jsonl"),
-        None,
-    )
+    runner = start_scene_runner(config, args.seed, Path(args.out) / "unused.jsonl")
     sampler = GraspSamplerConfig(
         antipodal=runner.cost_config.antipodal, collision_margin=args.collision_margin
     )

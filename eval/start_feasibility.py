@@ -44,33 +44,24 @@ def main(args: Args) -> None:
     from rich.table import Table
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
-    from gpp.evaluation.episodes import EpisodeConfig, RunOptions, _components, _Runner
-    from gpp.evaluation.results import ResultsLog
+    from gpp.evaluation.episodes import EpisodeConfig, _components, perceive_start, start_scene_runner
     from gpp.planning.regrasp import _obstacles_for
     from gpp.robot.collision import make_obstacles
     from gpp.robot.feasibility import Infeasible, feasibility_matrix_detailed
     from gpp.robot.kinematics import HOME_Q
-    from gpp.sensor.camera import render_clouds
     from gpp.transforms import np_apply
 
     config = EpisodeConfig(
         task="canonical", perception=args.perception, split=args.split, motion_planning=False
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    runner = _Runner(
-        config,
-        args.seed,
-        RunOptions(batch=1, workers=1, show_progress=False),
-        ResultsLog(args.out.with_suffix(".unused.jsonl")),
-        None,
-    )
+    runner = start_scene_runner(config, args.seed, args.out.with_suffix(".unused.jsonl"))
     sample_grasps = _components(config, None).sample_grasps
     counts = {name: Counter() for name in OBSTACLE_SETS}
     with_feasible = dict.fromkeys(OBSTACLE_SETS, 0)
     n_objects = 0
     for index in range(args.episodes):
-        ep = runner._start(index)
-        cycle = runner._perceive(ep, render_clouds([ep.current_scene()], runner.camera)[0])
+        ep, cycle = perceive_start(runner, index)
         truth = [np_apply(pose, pts) for pose, pts in zip(ep.poses(), ep.gt_points, strict=True)]
         for k, obj in enumerate(cycle.objects):
             n_objects += 1

@@ -1036,6 +1036,23 @@ def _lift_clear(world: World, qpos: np.ndarray, index: int, world_from_obj: np.n
     return pose
 
 
+def start_scene_runner(config: EpisodeConfig, seed: int, scratch: str | Path) -> _Runner:
+    """A runner for diagnostics that look at the start scenes of seeded episodes without running them
+    (eval/start_feasibility.py, eval/bottle_axes.py, eval/grasp_failures.py): one episode at a time, no
+    progress bar; its results log (`scratch`, a JSON-lines path) is never written by those scripts."""
+    options = RunOptions(batch=1, workers=1, show_progress=False)
+    return _Runner(config, seed, options, ResultsLog(Path(scratch)), None)
+
+
+def perceive_start(runner: _Runner, index: int) -> tuple[_Episode, _Cycle]:
+    """Episode `index` of `runner` at its start scene, and the first cycle's perception of it (objects,
+    their ground-truth ids, obstacles), as the episode would see it."""
+    from gpp.sensor.camera import render_clouds
+
+    ep = runner._start(index)
+    return ep, runner._perceive(ep, render_clouds([ep.current_scene()], runner.camera)[0])
+
+
 __all__ = [
     "EXECUTION_MODES",
     "PERCEPTION_MODES",
@@ -1044,6 +1061,8 @@ __all__ = [
     "episode_seed",
     "load_perception",
     "load_sp",
+    "perceive_start",
     "perception_mode",
     "run_episodes",
+    "start_scene_runner",
 ]
