@@ -1,26 +1,18 @@
 """eval/bottle_axes.py: where an upright goal built from an axis estimate puts the true bottle, and a
 one-scene run on ground-truth clouds, where the estimate is exact (3 s)."""
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _eval_scripts import load_eval_script
 
 from gpp.tasks.placement import rotation_between
 from gpp.transforms import np_pose
 
-SCRIPT = Path(__file__).resolve().parents[2] / "eval" / "bottle_axes.py"
-
 
 def _module():
-    spec = importlib.util.spec_from_file_location("bottle_axes", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("bottle_axes", module)  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
+    return load_eval_script("bottle_axes")
 
 
 def test_landing_of_exact_swapped_and_shifted_estimates():

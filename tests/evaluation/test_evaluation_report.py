@@ -1,12 +1,11 @@
 """Paper tables as data, the report writers, and eval/reproduce.py --from-results."""
 
 import csv
-import importlib.util
 import json
-import sys
 from pathlib import Path
 
 import pytest
+from _eval_scripts import load_eval_script
 from _fake_results import write_fake_episodes
 
 from gpp.errors import GppError
@@ -83,11 +82,7 @@ def test_write_report_files(tmp_path: Path) -> None:
 
 
 def _load_reproduce():
-    spec = importlib.util.spec_from_file_location("reproduce_script", REPO / "eval" / "reproduce.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return load_eval_script("reproduce")
 
 
 def test_reproduce_from_results(tmp_path: Path, capsys) -> None:

@@ -1,21 +1,13 @@
 """eval/grasp_failures.py: the totals of synthetic rows (fast) and one tiny real run (slow)."""
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[2] / "eval" / "grasp_failures.py"
+from _eval_scripts import load_eval_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("grasp_failures", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("grasp_failures", module)  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
+    return load_eval_script("grasp_failures")
 
 
 def _row(variant, reasons, first, sensed=(0, 0, 0), sensed_ok=(0, 0, 0)):
