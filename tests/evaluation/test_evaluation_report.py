@@ -14,8 +14,6 @@ from gpp.evaluation.paper_tables import EXPERIMENTS, PAPER_TABLES, PERCEPTION_MO
 from gpp.evaluation.report import column_results_path, comparison_markdown, reproduce, write_report
 from gpp.evaluation.results import load_results
 
-REPO = Path(__file__).resolve().parents[2]
-
 
 def test_paper_tables_and_experiments_agree() -> None:
     assert PAPER_TABLES["canonical_costs_test1"].value("SP", "place_execution_success") == (0.913, 0.006)
