@@ -38,15 +38,26 @@ class Args:
     """`BottlesConfig.end_fraction` (None: the task's; 0: the reference code's 5 mm slabs)."""
 
 
+def landed_pose(axis, bottom, true_pose, target):
+    """(4, 4) world pose of the true bottle (model frame: origin at its bottom, z up its axis) after the
+    upright goal made from the estimate (axis, bottom) onto `target` is executed exactly."""
+    from gpp.tasks.bottles import upright_displacement
+
+    return upright_displacement(axis, bottom, target, 0.0) @ true_pose
+
+
 def landing(axis, bottom, true_pose, target):
     """Where the true bottle ends when the upright goal made from (axis, bottom) is executed exactly:
     (tilt [deg], horizontal offset [m], vertical offset [m]) of its true bottom from `target`."""
+    return offsets(landed_pose(axis, bottom, true_pose, target), target)
+
+
+def offsets(placed, target):
+    """(tilt [deg], horizontal offset [m], vertical offset [m]) of a bottle's pose (4, 4) from `target`."""
     import numpy as np
 
-    from gpp.tasks.bottles import tilt_deg, upright_displacement
+    from gpp.tasks.bottles import tilt_deg
 
-    displacement = upright_displacement(axis, bottom, target, 0.0)
-    placed = displacement @ true_pose
     offset = placed[:3, 3] - target
     return float(tilt_deg(placed[:3, 2])), float(np.linalg.norm(offset[:2])), float(offset[2])
 
@@ -59,7 +70,7 @@ def main(args: Args) -> None:
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
     from gpp.evaluation.episodes import EpisodeConfig, perceive_start, start_scene_runner
-    from gpp.tasks.bottles import bottle_axis, coasters_from_fixtures, default_config
+    from gpp.tasks.bottles import Coaster, bottle_axis, coasters_from_fixtures, default_config, is_on_coaster
     from gpp.transforms import np_apply
 
     task_config = default_config()
@@ -75,6 +86,7 @@ def main(args: Args) -> None:
         ep, cycle = perceive_start(runner, index)
         centres, radii = coasters_from_fixtures(ep.scene.fixtures)
         target, radius = centres[0], float(radii[0])
+        coaster = Coaster(top_centre=target, radius=radius)
         poses = ep.poses()
         for k, obj in enumerate(cycle.objects):
             j = cycle.gt_ids[k]
@@ -87,12 +99,9 @@ def main(args: Args) -> None:
             ):
                 axis, bottom = bottle_axis(cloud, task_config)
                 angle = float(np.degrees(np.arccos(np.clip(axis @ true_axis, -1.0, 1.0))))
-                tilt, horizontal, vertical = landing(axis, bottom, poses[j], target)
-                passes = (
-                    tilt <= task_config.upright_tolerance_deg
-                    and horizontal <= radius
-                    and abs(vertical) <= task_config.bottom_tolerance
-                )
+                placed = landed_pose(axis, bottom, poses[j], target)
+                tilt, horizontal, vertical = offsets(placed, target)
+                passes = is_on_coaster(placed[:3, 2], placed[:3, 3], coaster, task_config)  # the judge's test
                 rows.append(
                     {
                         "episode": index,
@@ -113,12 +122,13 @@ def main(args: Args) -> None:
         if not part:
             continue
         error = np.array([r["axis_error_deg"] for r in part])
+        line_error = np.minimum(error, 180.0 - error)  # the axis as a line, whichever end is the bottom
         kept = [r for r in part if not r["ends_swapped"]]
         summary[source] = {
             "bottles": len(part),
             "ends_swapped": float(np.mean([r["ends_swapped"] for r in part])),
-            "axis_error_deg_median": float(np.median(np.minimum(error, 180.0 - error))),
-            "axis_error_deg_over_20": float(np.mean(np.minimum(error, 180.0 - error) > 20.0)),
+            "axis_error_deg_median": float(np.median(line_error)),
+            "axis_error_deg_over_20": float(np.mean(line_error > 20.0)),
             "landing_horizontal_mm_median": 1e3 * float(np.median([r["landing_horizontal_m"] for r in kept]))
             if kept
             else None,
