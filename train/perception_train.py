@@ -35,6 +35,9 @@ class Args:
     segmentation_seconds: float | None = None  # override the recipe's time budgets
     shape_seconds: float | None = None
     uncertainty_seconds: float | None = None
+    # the segmenter's input gains k-NN shape features (SegmentationConfig.local_shape); a changed input width
+    # trains from scratch: --resume cannot continue a segmenter without them
+    segmentation_local_shape: bool = False
 
 
 def main(args: Args) -> int:
@@ -45,6 +48,10 @@ def main(args: Args) -> int:
             recipe,
             train_data=dataclasses.replace(recipe.train_data, source=args.source),
             validation_data=dataclasses.replace(recipe.validation_data, source=args.source),
+        )
+    if args.segmentation_local_shape:
+        recipe = dataclasses.replace(
+            recipe, segmentation=dataclasses.replace(recipe.segmentation, local_shape=True)
         )
     if args.data_time_budget_s is not None:
         recipe = dataclasses.replace(recipe, data_time_budget_s=args.data_time_budget_s)

@@ -39,6 +39,9 @@ class SegmentationConfig:
     head_widths: tuple[int, ...] = (256, 128)  # per-point head before the K+1 logits
     temperature: float = 1.0  # logit temperature, fitted on held-out data (calibration)
     task: str = "packing"
+    # Ours, not the reference's: append local shape features of each point's k-NN neighbourhood to the input
+    # (`local_shape_features`), so that the creases between touching objects are visible to the first layer.
+    local_shape: bool = False
 
     def __post_init__(self) -> None:
         if not 1 <= self.num_slots <= 7:
@@ -56,11 +59,12 @@ class SegmentationConfig:
 
 
 class SegmentationNet(nnx.Module):
-    """features of one cloud (N, 6) -> logits (N, K + 1); the last slot is background (table, box walls)."""
+    """features of one cloud (N, C) (C = 6, 13 with local_shape) -> logits (N, K + 1); the last slot is
+    background (table, box walls)."""
 
     def __init__(self, config: SegmentationConfig, *, rngs: nnx.Rngs):
         self.k_neighbours = config.k_neighbours
-        self.edge1 = EdgeConv(6, config.edge_widths, rngs=rngs)
+        self.edge1 = EdgeConv(feature_width(config), config.edge_widths, rngs=rngs)
         self.edge2 = EdgeConv(config.edge_widths[-1], (config.edge2_width,), rngs=rngs)
         local = config.edge_widths[-1] + config.edge2_width
         self.to_global = SharedMLP((local, config.global_width), rngs=rngs)
@@ -71,7 +75,7 @@ class SegmentationNet(nnx.Module):
         )
 
     def __call__(self, features: jax.Array) -> jax.Array:
-        neighbours = knn_indices(features[:, 3:], min(self.k_neighbours, features.shape[0]))
+        neighbours = knn_indices(features[:, 3:6], min(self.k_neighbours, features.shape[0]))
         e1 = self.edge1(features, neighbours)
         e2 = self.edge2(e1, neighbours)
         local = jnp.concatenate([e1, e2], axis=-1)
@@ -109,21 +113,63 @@ def init_segmenter(config: SegmentationConfig, seed: int = 0) -> SegmenterParams
     return SegmenterParams(state=state, graphdef=graphdef, config=config)
 
 
-def scene_features(cloud: jax.Array) -> jax.Array:
-    """Network input of one scene cloud (N, 3) world frame [m] -> (N, 6).
+def feature_width(config: SegmentationConfig) -> int:
+    """Number of input columns of the network for config."""
+    return 6 + (LOCAL_SHAPE_WIDTH if config.local_shape else 0)
+
+
+LOCAL_SHAPE_WIDTH = 7
+
+
+def local_shape_features(cloud: jax.Array, k: int) -> jax.Array:
+    """(N, 7) shape of each point's k-NN neighbourhood in a cloud (N, 3) [m] (ours; `local_shape`).
+
+    Columns 0-5: the normal's outer product n n^T (xx, yy, zz, and the off-diagonals times sqrt 2), which does
+    not depend on the sign of the normal, so no viewpoint is needed to orient it; column 6: the surface
+    variation lambda_0 / (lambda_0 + lambda_1 + lambda_2) of the neighbourhood covariance, times 3 (0 on a
+    plane, 1 for an isotropic blob), high on the creases where two touching objects meet.
+    """
+    k = min(k, cloud.shape[0])
+    nbr = cloud[knn_indices(cloud, k)] / 0.01  # (N, k, 3) [cm]: well-scaled covariances in float32
+    centred = nbr - jnp.mean(nbr, axis=1, keepdims=True)
+    values, vectors = jnp.linalg.eigh(jnp.einsum("nki,nkj->nij", centred, centred) / k)
+    n = vectors[:, :, 0]
+    root2 = jnp.sqrt(2.0)
+    outer = jnp.stack(
+        [
+            n[:, 0] ** 2,
+            n[:, 1] ** 2,
+            n[:, 2] ** 2,
+            root2 * n[:, 0] * n[:, 1],
+            root2 * n[:, 0] * n[:, 2],
+            root2 * n[:, 1] * n[:, 2],
+        ],
+        axis=-1,
+    )
+    values = jnp.maximum(values, 0.0)
+    variation = 3.0 * values[:, 0] / jnp.maximum(jnp.sum(values, axis=-1), 1e-12)
+    return jnp.concatenate([outer, variation[:, None]], axis=-1)
+
+
+def scene_features(cloud: jax.Array, config: SegmentationConfig | None = None) -> jax.Array:
+    """Network input of one scene cloud (N, 3) world frame [m] -> (N, feature_width(config)).
 
     Columns 0-2: min-max normalised xyz in [0, 1] per axis (DESIGN.md); columns 3-5: metric xyz in units of
-    0.1 m, x, y centred on the bounding box, z above the table (keeps the absolute scale and the k-NN metric).
+    0.1 m, x, y centred on the bounding box, z above the table (keeps the absolute scale and the k-NN metric);
+    with config.local_shape, columns 6-12: `local_shape_features` over config.k_neighbours neighbours.
     """
     lo, hi = jnp.min(cloud, axis=0), jnp.max(cloud, axis=0)
     normalised = (cloud - lo) / jnp.maximum(hi - lo, 1e-6)
     centre = jnp.array([0.5, 0.5, 0.0]) * (lo + hi) + jnp.array([0.0, 0.0, TABLE_Z])
-    return jnp.concatenate([normalised, (cloud - centre) / 0.1], axis=-1)
+    columns = [normalised, (cloud - centre) / 0.1]
+    if config is not None and config.local_shape:
+        columns.append(local_shape_features(cloud, config.k_neighbours))
+    return jnp.concatenate(columns, axis=-1)
 
 
 def segment_logits(params: SegmenterParams, cloud: jax.Array) -> jax.Array:
     """Raw logits (N, K + 1) of one cloud (N, 3) world frame [m], before the temperature."""
-    return nnx.merge(params.graphdef, params.state)(scene_features(cloud))
+    return nnx.merge(params.graphdef, params.state)(scene_features(cloud, params.config))
 
 
 def segment(params: SegmenterParams, cloud: jax.Array) -> Segmentation:

@@ -1,5 +1,6 @@
 """Shapes, batching and invariances of the segmentation and completion networks and their losses."""
 
+import dataclasses
 import itertools
 
 import jax
@@ -10,7 +11,14 @@ from scipy.spatial import cKDTree
 
 from gpp.perception.completion import chamfer_distance, complete, init_completer, mirrored_baseline
 from gpp.perception.pointnet import PCNEncoder
-from gpp.perception.segmentation import assignment_loss, init_segmenter, segment, segment_logits
+from gpp.perception.segmentation import (
+    assignment_loss,
+    feature_width,
+    init_segmenter,
+    local_shape_features,
+    segment,
+    segment_logits,
+)
 
 TOL = 1e-5
 
@@ -31,6 +39,59 @@ def test_segment_shapes_and_batching(rng):
     below = np.asarray(batched.certainty) < TINY_SEG.threshold
     assert np.all(np.asarray(batched.labels)[below] == -1)
     assert np.all(np.asarray(batched.labels)[~below] == probs.argmax(-1)[~below])
+
+
+def _outer(features: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) normal outer products from the first six local shape columns."""
+    xx, yy, zz, xy, xz, yz = (features[:, i] for i in range(6))
+    r = np.sqrt(2.0)
+    return np.stack([[xx, xy / r, xz / r], [xy / r, yy, yz / r], [xz / r, yz / r, zz]]).transpose(2, 0, 1)
+
+
+def test_local_shape_features_see_planes_creases_and_rotate_with_the_cloud(rng):
+    # a table-like horizontal sheet meeting a vertical wall along the line x = 0
+    floor = np.c_[rng.uniform(0.0, 0.06, 400), rng.uniform(0, 0.06, 400), np.zeros(400)]
+    wall = np.c_[np.zeros(300), rng.uniform(0, 0.06, 300), rng.uniform(0.0, 0.05, 300)]
+    points = np.concatenate([floor, wall]).astype(np.float32)
+    features = np.asarray(local_shape_features(jnp.asarray(points), 12))
+    assert features.shape == (700, 7)
+    far_floor = (points[:, 0] > 0.02) & (points[:, 2] == 0)
+    far_wall = (points[:, 0] == 0) & (points[:, 2] > 0.02)
+    np.testing.assert_allclose(features[far_floor, 2], 1.0, atol=1e-3)  # n = +-z: zz = 1 whatever its sign
+    np.testing.assert_allclose(features[far_wall, 0], 1.0, atol=1e-3)  # n = +-x
+    assert np.max(features[far_floor | far_wall, 6]) < 0.01  # flat
+    crease = np.linalg.norm(points[:, [0, 2]], axis=1) < 0.003
+    assert np.median(features[crease, 6]) > 0.1  # where the two surfaces meet
+    # rotating the cloud rotates each normal's outer product: R (n n^T) R^T
+    angle = 0.7
+    rot = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    turned = np.asarray(local_shape_features(jnp.asarray((points @ rot.T).astype(np.float32)), 12))
+    flat = far_floor | far_wall
+    np.testing.assert_allclose(_outer(turned)[flat], rot @ _outer(features)[flat] @ rot.T, atol=2e-3)
+    np.testing.assert_allclose(turned[:, 6], features[:, 6], atol=2e-3)
+
+
+def test_segmenter_with_local_shape_features(rng):
+    config = dataclasses.replace(TINY_SEG, local_shape=True)
+    assert feature_width(config) == 13 and feature_width(TINY_SEG) == 6
+    params = init_segmenter(config, seed=1)
+    clouds = np.stack([blob_scene(rng, 128, 3)[0] for _ in range(2)])
+    batched = jax.jit(jax.vmap(segment, in_axes=(None, 0)))(params, jnp.asarray(clouds))
+    for b in range(2):
+        np.testing.assert_allclose(batched.probs[b], segment(params, jnp.asarray(clouds[b])).probs, atol=TOL)
+    assert np.all(np.isfinite(np.asarray(batched.probs)))
+    # the extra columns reach the network: zeroing the first layer's weights on them (rows 6-12 of x_i and
+    # 19-25 of x_j - x_i) changes the output
+    from flax import nnx
+
+    pure = nnx.to_pure_dict(params.state)
+    kernel = pure["edge1"]["mlp"]["layers"][0]["kernel"]
+    assert kernel.shape[0] == 26
+    pure["edge1"]["mlp"]["layers"][0]["kernel"] = kernel.at[np.r_[6:13, 19:26]].set(0.0)
+    blind = jax.tree.map(lambda x: x, params.state)
+    nnx.replace_by_pure_dict(blind, pure)
+    cloud = jnp.asarray(clouds[0])
+    assert not np.allclose(segment_logits(params, cloud), segment_logits(params.replace(state=blind), cloud))
 
 
 def test_complete_shapes_batching_and_translation(rng):

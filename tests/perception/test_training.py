@@ -72,3 +72,19 @@ def test_training_resumes_from_the_shipped_layout(tmp_path):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     save_checkpoint(tmp_path / "run" / "segmentation" / TINY_SEG.task, params, dtype="float32")
     assert _resumed(tmp_path / "run", "segmentation", TINY_SEG) is not None
+
+
+def test_resuming_across_a_changed_input_is_refused(tmp_path):
+    """A segmenter trained without the local shape inputs cannot be continued with them (another first layer)."""
+    import dataclasses
+
+    import pytest
+
+    from gpp.errors import GppError
+    from gpp.perception.checkpoint import save_checkpoint
+    from gpp.perception.recipes import _resumed
+    from gpp.perception.segmentation import init_segmenter
+
+    save_checkpoint(tmp_path / "w" / "segmentation" / "default", init_segmenter(TINY_SEG), dtype="float32")
+    with pytest.raises(GppError, match="local_shape"):
+        _resumed(tmp_path / "w", "segmentation", dataclasses.replace(TINY_SEG, local_shape=True))
