@@ -75,7 +75,7 @@ def test_training_resumes_from_the_shipped_layout(tmp_path):
 
 
 def test_resuming_across_a_changed_input_is_refused(tmp_path):
-    """A segmenter trained without the local shape inputs cannot be continued with them (another first layer)."""
+    """A segmenter trained without the local shape inputs cannot continue with them (another first layer)."""
     import dataclasses
 
     import pytest
