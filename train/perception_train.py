@@ -26,6 +26,7 @@ class Args:
     workers: int = 1  # data generation processes
     parts: tuple[str, ...] = ("data", "segmentation", "completion")  # run a subset, e.g. data first
     resume: Path | None = None  # weights directory (like --out) to continue training from
+    fresh: tuple[str, ...] = ()  # networks (segmentation, completion) trained from scratch even with --resume
     source: str | None = None  # override the recipe's data source (sim or synthetic)
     data_time_budget_s: float | None = None  # override the recipe's data generation budget
     train_shards: int | None = None  # override the recipe's number of training shards
@@ -77,7 +78,15 @@ def main(args: Args) -> int:
             recipe = dataclasses.replace(
                 recipe, **{field: dataclasses.replace(getattr(recipe, field), max_seconds=seconds)}
             )
-    run_recipe(recipe, args.data_dir, args.out, workers=args.workers, parts=args.parts, resume=args.resume)
+    run_recipe(
+        recipe,
+        args.data_dir,
+        args.out,
+        workers=args.workers,
+        parts=args.parts,
+        resume=args.resume,
+        fresh=args.fresh,
+    )
     total = time.perf_counter() - start
     print(f"done ({', '.join(args.parts)}) in {total:.0f} s; checkpoints under {args.out}")
     return 0

@@ -148,15 +148,21 @@ def run_recipe(
     log=print,
     parts: tuple[str, ...] = PARTS,
     resume: str | Path | None = None,
+    fresh: tuple[str, ...] = (),
 ) -> dict:
     """Generate (or resume) the data, train and calibrate both networks, write checkpoints under
     out_dir/segmentation/<task> and out_dir/completion/<task> plus out_dir/training_<name>[_part].json.
     parts: a subset of PARTS, e.g. ("data",) first and then the two networks in parallel processes.
     resume: a weights directory (as out_dir) whose checkpoints initialise the networks (continued training).
+    fresh: networks ("segmentation", "completion") that start from random weights even with resume, e.g. a
+    segmenter whose input changed beside a completer that continues.
     Returns the report (timings, loss histories, validation metrics)."""
     for part in parts:
         if part not in PARTS:
             raise unknown_name("part", part, PARTS)
+    for network in fresh:
+        if network not in PARTS[1:]:
+            raise unknown_name("network", network, PARTS[1:])
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     suffix = "" if tuple(parts) == PARTS else "_" + "_".join(parts)
     report: dict = {"recipe": recipe.name, "parts": list(parts), "timings_s": {}}
@@ -194,7 +200,7 @@ def run_recipe(
             recipe.segmentation_training,
             train["seg_points"],
             train["seg_ids"],
-            init=_resumed(resume, "segmentation", recipe.segmentation),
+            init=None if "segmentation" in fresh else _resumed(resume, "segmentation", recipe.segmentation),
             progress=bar and "segmentation",
         )
         report["timings_s"]["segmentation"] = history["seconds"]
@@ -222,7 +228,7 @@ def run_recipe(
             train["comp_partial"],
             train["comp_gt"],
             "shape",
-            init=_resumed(resume, "completion", recipe.completion),
+            init=None if "completion" in fresh else _resumed(resume, "completion", recipe.completion),
             progress=bar and "completion",
             input_points=recipe.completion_input_points,
         )

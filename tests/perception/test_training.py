@@ -88,3 +88,47 @@ def test_resuming_across_a_changed_input_is_refused(tmp_path):
     save_checkpoint(tmp_path / "w" / "segmentation" / "default", init_segmenter(TINY_SEG), dtype="float32")
     with pytest.raises(GppError, match="local_shape"):
         _resumed(tmp_path / "w", "segmentation", dataclasses.replace(TINY_SEG, local_shape=True))
+
+
+def test_recipe_job_resumes_one_network_and_starts_the_other_fresh(tmp_path):
+    """The tiny recipe end to end (data, both networks, checkpoints), then continued with a segmenter whose
+    input changed: refused unless that network is named in `fresh`."""
+    import dataclasses
+
+    import pytest
+
+    from gpp.errors import GppError
+    from gpp.perception.checkpoint import read_config
+    from gpp.perception.recipes import get_recipe, run_recipe
+
+    recipe = get_recipe("tiny")
+    quiet = {"progress": False, "log": lambda *_: None}
+    run_recipe(recipe, tmp_path / "data", tmp_path / "first", **quiet)
+    for kind in ("segmentation", "completion"):
+        assert (tmp_path / "first" / kind / "packing" / "params.msgpack").is_file()
+    changed = dataclasses.replace(
+        recipe, segmentation=dataclasses.replace(recipe.segmentation, local_shape=True)
+    )
+    with pytest.raises(GppError, match="local_shape"):
+        run_recipe(
+            changed,
+            tmp_path / "data",
+            tmp_path / "second",
+            parts=("segmentation",),
+            resume=tmp_path / "first",
+            **quiet,
+        )
+    with pytest.raises(GppError, match="network"):
+        run_recipe(changed, tmp_path / "data", tmp_path / "second", fresh=("segmenter",), **quiet)
+    report = run_recipe(
+        changed,
+        tmp_path / "data",
+        tmp_path / "second",
+        parts=("segmentation",),
+        resume=tmp_path / "first",
+        fresh=("segmentation",),
+        **quiet,
+    )
+    assert report["steps"]["segmentation"] == recipe.segmentation_training.steps
+    _, config, _ = read_config(tmp_path / "second" / "segmentation" / "packing")
+    assert config.local_shape
