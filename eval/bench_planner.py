@@ -51,6 +51,9 @@ class Args:
     """Small sizes for a smoke run (1 object, 3 iterations, 100 grasps, M = 8)."""
     rejections: int = 8192
     """Candidates per object for the table of which check rejects the sampler's candidates (0: skip)."""
+    sp: str = "shipped"
+    """Predictors of the sp cost: shipped (the trained networks under assets/weights, as `gpp eval --cost sp`
+    uses) or standin (cheap sigmoid stand-ins, the benchmark's sp before the networks shipped)."""
 
 
 def main(args: Args) -> None:
@@ -60,12 +63,13 @@ def main(args: Args) -> None:
     from rich.table import Table
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
-    from gpp.planning.benchmark import benchmark_object, run_benchmark, sampler_rejections
+    from gpp.planning.benchmark import benchmark_object, run_benchmark, sampler_rejections, sp_for_benchmark
     from gpp.planning.regrasp import PlannerConfig
 
     if args.quick:
         args = dataclasses.replace(args, objects=1, iterations=3, grasps=100, samples=8)
     console = Console(width=220)
+    sp = sp_for_benchmark(args.sp) if "sp" in args.costs else None
     objects = [
         benchmark_object(args.categories[i % len(args.categories)], 1000 + i, args.seed)
         for i in range(args.objects)
@@ -95,6 +99,7 @@ def main(args: Args) -> None:
             motion=args.motion,
             seed=args.seed,
             progress=lambda cost: status.update(f"planning with cost {cost!r}"),
+            sp=sp,
         )
     table = Table(title=f"regrasp planning per object ({jax.default_backend()}, {args.objects} objects)")
     for column in (
@@ -123,7 +128,7 @@ def main(args: Args) -> None:
             return float(np.median([r[key] for r in rs]))
 
         table.add_row(
-            row["cost"],
+            f"sp ({args.sp})" if row["cost"] == "sp" else row["cost"],
             f"{sum(r['found'] for r in jitted)}/{len(jitted)}",
             f"{median('steps'):.0f}",
             f"{median('iterations'):.0f}",
@@ -203,4 +208,9 @@ def print_rejections(console, rows) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    from gpp.errors import GppError
+
+    try:
+        main(tyro.cli(Args))
+    except GppError as error:  # e.g. the shipped SP networks are missing: a message, not a traceback
+        raise SystemExit(f"error: {error}") from None

@@ -4,6 +4,11 @@ loops of `gpp.costs.reference` inside the same planner (the logic of eval/bench_
 The object is a generated instance whose ground-truth cloud (1024 points) stands in for a completed cloud,
 with seeded synthetic per-point uncertainties; it starts in the workspace and goes to the canonical task's
 goal (model-frame identity at gpp.frames.CANONICAL_GOAL_XY on the table).
+
+The "sp" cost runs with the shipped success networks (`gpp.perception.success.sp_models`, what
+`gpp eval --cost sp` uses) or with cheap stand-in predictors (`standin_sp`); its reference scorer is a loop
+that encodes each grasp and place with NumPy and scores it alone (`np_network_sp`, one batch-1 network call
+each) or the stand-ins' NumPy loop.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from gpp.costs.mc import MCConfig
 from gpp.costs.presets import preset_names
 from gpp.costs.scoring import DEFAULT_COSTS, CostConfig
 from gpp.costs.sp import SPModels
+from gpp.errors import GppError, unknown_name
 from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
 from gpp.planning.components import ComponentOptions, default_components
 from gpp.planning.regrasp import Components, ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
@@ -92,30 +98,86 @@ def canonical_goal() -> np.ndarray:
     return np_pose(np.eye(3), np.array([*CANONICAL_GOAL_XY, TABLE_Z]))
 
 
-class _ReferenceSP:
-    """Reference scorer for "sp": the NumPy loop of the stand-in predictors, -0.5 log p per occurrence."""
+def np_network_sp(
+    models: SPModels,
+    points: np.ndarray,
+    poses: np.ndarray,
+    placements: np.ndarray,
+    half_extents: tuple[float, float, float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Plain reference of the SP networks: each grasp's closing-region points (hand frame, in index order,
+    repeated to 128 rows) and each place's cloud (bottom centre at the origin) encoded with NumPy and scored
+    by its own batch-1 call of the jitted predictor. Returns grasp and place probabilities."""
+    grasp_fn, place_fn = jax.jit(models.grasp), jax.jit(models.place)
+    half = np.asarray(half_extents)
+    grasp = []
+    for pose in poses:
+        local = (points - pose[:3, 3]) @ pose[:3, :3]
+        inside = local[np.all(np.abs(local) <= half, axis=1)]
+        rows = inside[np.arange(128) % max(len(inside), 1)] if len(inside) else np.zeros((128, 3))
+        grasp.append(float(grasp_fn(models.grasp_params, rows[None].astype(np.float32))[0]))
+    place = []
+    for pose in placements:
+        placed = points @ pose[:3, :3].T + pose[:3, 3]
+        placed = placed - [
+            0.5 * (placed[:, 0].min() + placed[:, 0].max()),
+            0.5 * (placed[:, 1].min() + placed[:, 1].max()),
+            placed[:, 2].min(),
+        ]
+        place.append(float(place_fn(models.place_params, placed[None].astype(np.float32))[0]))
+    return np.array(grasp), np.array(place)
 
-    def __init__(self, cost_config: CostConfig) -> None:
+
+class _ReferenceSP:
+    """Reference scorer for "sp": a NumPy-encoding loop over the grasps and places (the shipped networks
+    scored one at a time, or the stand-ins' formulas), -0.5 log p per occurrence."""
+
+    def __init__(self, cost_config: CostConfig, models: SPModels | None = None) -> None:
         self.config = cost_config
+        self.models = models
 
     def __call__(self, key: Any, cloud: Any, obj_from_hand: np.ndarray, world_from_obj: np.ndarray):
-        g, p = np_standin_sp(
-            cloud.points.astype(np.float64),
-            obj_from_hand,
-            world_from_obj,
-            self.config.antipodal.half_extents,
-        )
+        half = self.config.antipodal.half_extents
+        points = cloud.points.astype(np.float64)
+        if self.models is None:
+            g, p = np_standin_sp(points, obj_from_hand, world_from_obj, half)
+        else:
+            g, p = np_network_sp(self.models, points, obj_from_hand, world_from_obj, half)
         floor = self.config.probability_floor
         return -0.5 * np.log(np.clip(g, floor, 1.0)), -0.5 * np.log(np.clip(p, floor, 1.0))
 
 
-def components_for(cost: str, reference: bool, mc_samples: int, motion: bool) -> Components:
-    """Real components for one cost; `reference` scores with the NumPy loops."""
+SP_MODELS = ("shipped", "standin")
+
+
+def sp_for_benchmark(name: str) -> SPModels | None:
+    """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (GppError
+    naming the missing file), "standin" -> None (`standin_sp`)."""
+    if name not in SP_MODELS:
+        raise unknown_name("SP models", name, SP_MODELS)
+    if name == "standin":
+        return None
+    from gpp.perception.success import sp_models
+
+    try:
+        return sp_models()
+    except GppError as error:
+        raise GppError(
+            f"{error} (restore assets/weights, or time the stand-in predictors: --sp standin)"
+        ) from error
+
+
+def components_for(
+    cost: str, reference: bool, mc_samples: int, motion: bool, sp: SPModels | None = None
+) -> Components:
+    """Real components for one cost; `reference` scores with the NumPy loops. sp: the "sp" cost's
+    predictors (None: `standin_sp`)."""
     cost_config = dataclasses.replace(DEFAULT_COSTS, mc=MCConfig(n_samples=mc_samples))
     options = ComponentOptions(cost_config=cost_config, reference_costs=reference, motion_planning=motion)
-    components = default_components(cost, options, sp=standin_sp() if cost == "sp" else None)
+    models = (sp or standin_sp()) if cost == "sp" else None
+    components = default_components(cost, options, sp=models)
     if reference and cost == "sp":
-        components = dataclasses.replace(components, score=_ReferenceSP(cost_config))
+        components = dataclasses.replace(components, score=_ReferenceSP(cost_config, sp))
     return components
 
 
@@ -146,16 +208,18 @@ def run_benchmark(
     motion: bool = False,
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
+    sp: SPModels | None = None,
 ) -> list[dict[str, Any]]:
     """For each cost: plan every object with the jitted scorer (after one warm-up plan that compiles) and,
     if `reference`, with the NumPy reference scorer on the same seeds. One row per cost with per-object
-    results, medians and the reference/jitted time ratio."""
+    results, medians and the reference/jitted time ratio. sp: the "sp" cost's predictors (None: the
+    stand-ins)."""
     goal = canonical_goal()
     rows = []
     for cost in costs or preset_names():
         if progress is not None:
             progress(cost)
-        fast = components_for(cost, False, mc_samples, motion)
+        fast = components_for(cost, False, mc_samples, motion, sp)
         start = time.perf_counter()
         plan_regrasp([objects[0]], [(goal, 0.0, 0)], np.zeros((0, 3)), fast, config, key=seed + 10_000)
         compile_s = time.perf_counter() - start
@@ -171,7 +235,7 @@ def run_benchmark(
             "per_iteration_median_s": float(np.median([r["per_iteration_s"] for r in jitted])),
         }
         if reference:
-            slow = components_for(cost, True, mc_samples, motion)
+            slow = components_for(cost, True, mc_samples, motion, sp)
             ref = [
                 _row(plan_regrasp([o], [(goal, 0.0, 0)], np.zeros((0, 3)), slow, config, key=seed + i))
                 for i, o in enumerate(objects)
