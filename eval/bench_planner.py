@@ -54,6 +54,8 @@ class Args:
     sp: str = "shipped"
     """Predictors of the sp cost: shipped (the trained networks under assets/weights, as `gpp eval --cost sp`
     uses) or standin (cheap sigmoid stand-ins, the benchmark's sp before the networks shipped)."""
+    sp_dtype: str = "float32"
+    """Compute dtype of the shipped SP networks: float32 or bfloat16 (float32 accumulation)."""
 
 
 def main(args: Args) -> None:
@@ -69,7 +71,7 @@ def main(args: Args) -> None:
     if args.quick:
         args = dataclasses.replace(args, objects=1, iterations=3, grasps=100, samples=8)
     console = Console(width=220)
-    sp = sp_for_benchmark(args.sp) if "sp" in args.costs else None
+    sp = sp_for_benchmark(args.sp, args.sp_dtype) if "sp" in args.costs else None
     objects = [
         benchmark_object(args.categories[i % len(args.categories)], 1000 + i, args.seed)
         for i in range(args.objects)
@@ -128,7 +130,9 @@ def main(args: Args) -> None:
             return float(np.median([r[key] for r in rs]))
 
         table.add_row(
-            f"sp ({args.sp})" if row["cost"] == "sp" else row["cost"],
+            (f"sp ({args.sp}, {args.sp_dtype})" if args.sp == "shipped" else "sp (standin)")
+            if row["cost"] == "sp"
+            else row["cost"],
             f"{sum(r['found'] for r in jitted)}/{len(jitted)}",
             f"{median('steps'):.0f}",
             f"{median('iterations'):.0f}",

@@ -54,6 +54,9 @@ class Args:
     obstacle_min_certainty: float = 0.0
     """Leave other objects' completed points with completion certainty below this out of the planner's
     obstacles (ours; 0: every point is an obstacle, the reference rule)."""
+    sp_dtype: str = "float32"
+    """Compute dtype of the sp cost's networks: float32, or bfloat16 (products in bfloat16 with float32
+    accumulation: several times faster on CPUs with AMX and on GPUs, probabilities within about 1e-3)."""
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds
@@ -122,6 +125,7 @@ def run(args: Args) -> int:
             motion_planning=not args.no_motion,
             execution=args.execution,
             obstacle_min_certainty=args.obstacle_min_certainty,
+            sp_dtype=args.sp_dtype,
         )
         for cost in _names(args.cost, "cost")
         for mode in _names(args.perception, "perception")

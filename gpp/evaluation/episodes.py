@@ -89,6 +89,9 @@ class EpisodeConfig:
     # PlannerConfig.obstacle_min_certainty: other objects' completed points less certain than this are not
     # obstacles (ours; 0 = every point, DESIGN.md's rule)
     obstacle_min_certainty: float = 0.0
+    # the "sp" cost's networks compute in this dtype (gpp.perception.success.COMPUTE_DTYPES; bfloat16:
+    # bfloat16 products with float32 accumulation, several times faster on CPUs with AMX and on GPUs)
+    sp_dtype: str = "float32"
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -109,6 +112,10 @@ class EpisodeConfig:
             raise GppError(f"grasp_collision_margin must be >= 0, got {self.grasp_collision_margin}")
         if not 0.0 <= self.obstacle_min_certainty <= 1.0:
             raise GppError(f"obstacle_min_certainty must be in [0, 1], got {self.obstacle_min_certainty}")
+        from gpp.perception.success import COMPUTE_DTYPES
+
+        if self.sp_dtype not in COMPUTE_DTYPES:
+            raise unknown_name("SP compute dtype", self.sp_dtype, COMPUTE_DTYPES)
         if self.cloud_points < 16:
             raise GppError(f"cloud_points must be >= 16, got {self.cloud_points}")
 
@@ -210,7 +217,7 @@ def load_sp(config: EpisodeConfig) -> Any:
         for name in ("config.json", "params.msgpack"):
             if not (path / name).is_file():
                 raise _missing(path / name, f"the SP {kind} success network weights of the 'sp' cost")
-    return sp_models(config.task)
+    return sp_models(config.task, compute_dtype=config.sp_dtype)
 
 
 def task_cost_config(task_config: Any) -> Any:
@@ -228,7 +235,7 @@ def task_cost_config(task_config: Any) -> Any:
 
 # EpisodeConfig fields added after results files were first written: left out of the results key while at
 # their default, so the keys (and resumption) of earlier runs are unchanged
-_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty",)
+_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 
 _MOTION_LOCK = threading.Lock()

@@ -14,9 +14,23 @@ from flax import nnx
 class SharedMLP(nnx.Module):
     """Per-point MLP: Linear layers on the last axis, ReLU between (and after, unless `last_linear`)."""
 
-    def __init__(self, widths: tuple[int, ...], *, rngs: nnx.Rngs, last_linear: bool = False):
+    def __init__(
+        self,
+        widths: tuple[int, ...],
+        *,
+        rngs: nnx.Rngs,
+        last_linear: bool = False,
+        dtype: jnp.dtype | None = None,
+    ):
+        """dtype: compute dtype of the matrix products (None: the parameters' float32); bfloat16 multiplies in
+        bfloat16 and accumulates in float32 (the parameters stay float32), several times faster on CPUs with
+        AMX or AVX512-BF16 and on GPU tensor cores."""
+        accumulate = None if dtype is None else jnp.float32
         self.layers = nnx.List(
-            [nnx.Linear(a, b, rngs=rngs) for a, b in zip(widths[:-1], widths[1:], strict=True)]
+            [
+                nnx.Linear(a, b, dtype=dtype, preferred_element_type=accumulate, rngs=rngs)
+                for a, b in zip(widths[:-1], widths[1:], strict=True)
+            ]
         )
         self.last_linear = last_linear
 
@@ -43,9 +57,14 @@ class PCNEncoder(nnx.Module):
         widths2: tuple[int, int] = (512, 1024),
         *,
         rngs: nnx.Rngs,
+        dtype: jnp.dtype | None = None,
     ):
-        self.first = SharedMLP((in_features, widths1[0], widths1[1]), rngs=rngs, last_linear=True)
-        self.second = SharedMLP((2 * widths1[1], widths2[0], widths2[1]), rngs=rngs, last_linear=True)
+        self.first = SharedMLP(
+            (in_features, widths1[0], widths1[1]), rngs=rngs, last_linear=True, dtype=dtype
+        )
+        self.second = SharedMLP(
+            (2 * widths1[1], widths2[0], widths2[1]), rngs=rngs, last_linear=True, dtype=dtype
+        )
         self.feature_dim = widths2[1]
 
     def __call__(self, points: jax.Array, mask: jax.Array | None = None) -> jax.Array:

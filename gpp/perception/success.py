@@ -38,6 +38,7 @@ PLACE_POINTS = 1024  # DESIGN.md "SP networks"
 # network would be guessing from a handful of points, and the antipodal test needs contacts on both sides.
 MIN_GRASP_POINTS = 8
 FORMAT_VERSION = 1
+COMPUTE_DTYPES = ("float32", "bfloat16")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -52,10 +53,15 @@ class SuccessConfig:
     input_unit: float = 0.05  # m per network input unit: hand-frame coordinates are within +-0.0425 m
     min_points: int = 0  # fewer distinct input points -> probability 0 (grasp: MIN_GRASP_POINTS)
     temperature: float = 1.0  # P = sigmoid(logit / T), fitted on held-out data (calibration)
+    # Inference setting, ours: "bfloat16" multiplies in bfloat16 with float32 accumulation (the stored
+    # parameters stay float32); `with_compute_dtype` switches a loaded network.
+    compute_dtype: str = "float32"
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise unknown_name("SP network kind", self.kind, KINDS)
+        if self.compute_dtype not in COMPUTE_DTYPES:
+            raise unknown_name("SP compute dtype", self.compute_dtype, COMPUTE_DTYPES)
         if self.num_points < 1 or self.temperature <= 0 or self.input_unit <= 0:
             raise GppError("num_points must be >= 1, temperature and input_unit > 0")
 
@@ -77,9 +83,10 @@ class SuccessNet(nnx.Module):
 
     def __init__(self, config: SuccessConfig, *, rngs: nnx.Rngs):
         self.unit = config.input_unit
-        self.encoder = PCNEncoder(3, config.encoder_widths1, config.encoder_widths2, rngs=rngs)
+        dtype = None if config.compute_dtype == "float32" else jnp.dtype(config.compute_dtype)
+        self.encoder = PCNEncoder(3, config.encoder_widths1, config.encoder_widths2, rngs=rngs, dtype=dtype)
         self.head = SharedMLP(
-            (config.encoder_widths2[-1], *config.head_widths, 1), rngs=rngs, last_linear=True
+            (config.encoder_widths2[-1], *config.head_widths, 1), rngs=rngs, last_linear=True, dtype=dtype
         )
 
     def __call__(self, points: jax.Array) -> jax.Array:
@@ -99,6 +106,14 @@ def init_success(config: SuccessConfig, seed: int = 0) -> SuccessParams:
     """Fresh network parameters for config."""
     graphdef, state = nnx.split(SuccessNet(config, rngs=nnx.Rngs(seed)))
     return SuccessParams(state=state, graphdef=graphdef, config=config)
+
+
+def with_compute_dtype(params: SuccessParams, compute_dtype: str) -> SuccessParams:
+    """The same network (same float32 parameters) computing its matrix products in compute_dtype
+    ("float32" or "bfloat16", float32 accumulation)."""
+    config = dataclasses.replace(params.config, compute_dtype=compute_dtype)
+    graphdef, _ = nnx.split(nnx.eval_shape(lambda: SuccessNet(config, rngs=nnx.Rngs(0))))
+    return SuccessParams(state=params.state, graphdef=graphdef, config=config)
 
 
 # ------------------------------------------------------------------------------------------- encodings
@@ -297,13 +312,19 @@ def load_place_predictor(
 
 
 def sp_models(
-    task: str = "packing", grasp_path: str | Path | None = None, place_path: str | Path | None = None
+    task: str = "packing",
+    grasp_path: str | Path | None = None,
+    place_path: str | Path | None = None,
+    compute_dtype: str = "float32",
 ):
-    """The shipped SP networks as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs)."""
+    """The shipped SP networks as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs),
+    computing in compute_dtype (`with_compute_dtype`)."""
     from gpp.costs.sp import SPModels
 
     grasp = load_success(grasp_path or default_sp_weights("grasp", task), "grasp")
     place = load_success(place_path or default_sp_weights("place", task), "place")
+    if compute_dtype != "float32":
+        grasp, place = with_compute_dtype(grasp, compute_dtype), with_compute_dtype(place, compute_dtype)
     return SPModels(grasp=predict, grasp_params=grasp, place=predict, place_params=place)
 
 

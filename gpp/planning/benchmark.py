@@ -150,9 +150,9 @@ class _ReferenceSP:
 SP_MODELS = ("shipped", "standin")
 
 
-def sp_for_benchmark(name: str) -> SPModels | None:
-    """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (GppError
-    naming the missing file), "standin" -> None (`standin_sp`)."""
+def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | None:
+    """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights computing in
+    compute_dtype (GppError naming the missing file), "standin" -> None (`standin_sp`)."""
     if name not in SP_MODELS:
         raise unknown_name("SP models", name, SP_MODELS)
     if name == "standin":
@@ -160,7 +160,7 @@ def sp_for_benchmark(name: str) -> SPModels | None:
     from gpp.perception.success import sp_models
 
     try:
-        return sp_models()
+        return sp_models(compute_dtype=compute_dtype)
     except GppError as error:
         raise GppError(
             f"{error} (restore assets/weights, or time the stand-in predictors: --sp standin)"

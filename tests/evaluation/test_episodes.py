@@ -90,6 +90,10 @@ def test_results_config_names_the_configuration_and_seed():
     assert ep.EpisodeConfig(obstacle_min_certainty=0.5).planner_config().obstacle_min_certainty == 0.5
     with pytest.raises(GppError, match="obstacle_min_certainty"):
         ep.EpisodeConfig(obstacle_min_certainty=1.5)
+    assert "sp_dtype" not in key
+    assert ep.EpisodeConfig(sp_dtype="bfloat16").results_config(3)["sp_dtype"] == "bfloat16"
+    with pytest.raises(GppError, match="bfloat16, float32"):
+        ep.EpisodeConfig(sp_dtype="float16")
 
 
 def test_episode_seeds_depend_on_seed_and_index_only():

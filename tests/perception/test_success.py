@@ -110,6 +110,23 @@ def test_batched_equals_unbatched():
     assert batched.shape == (5,)
 
 
+def test_bfloat16_compute_keeps_the_parameters_and_the_predictions():
+    from gpp.perception.success import with_compute_dtype
+
+    params = init_success(SuccessConfig.for_kind("grasp", **SMALL), seed=4)
+    fast = with_compute_dtype(params, "bfloat16")
+    assert fast.config.compute_dtype == "bfloat16" and fast.state is params.state
+    inputs = jnp.asarray(np.random.default_rng(4).normal(0, 0.02, (6, 128, 3)), jnp.float32)
+    exact, approx = np.asarray(jax.jit(predict)(params, inputs)), np.asarray(jax.jit(predict)(fast, inputs))
+    assert not np.array_equal(exact, approx)  # the products did run in bfloat16
+    np.testing.assert_allclose(approx, exact, atol=0.02)
+    np.testing.assert_allclose(
+        jax.jit(predict)(with_compute_dtype(fast, "float32"), inputs), exact, atol=1e-6
+    )
+    with pytest.raises(GppError, match="bfloat16, float32"):
+        with_compute_dtype(params, "float16")
+
+
 def _toy_grasps(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Inputs whose label is whether the points span the closing width (an easy, learnable rule)."""
     labels = rng.random(n) < 0.5
