@@ -65,10 +65,23 @@ def place_input(cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarr
     return jnp.where(cloud.mask[:, None], placed, first) - origin
 
 
+# On the CPU the grasp network runs over the grasps in chunks of this many (`jax.lax.map`): a (G * 128, 1024)
+# float32 activation of all 500 grasps at once leaves the caches; chunks of 50 were 1.5x (float32) to 2.7x
+# (bfloat16) faster on the 2-core CPU (docs/planning.md). On accelerators the whole batch is one call.
+CPU_GRASP_CHUNK = 50
+
+
 def sp_grasp_probability(models: SPModels, cloud: ObjectCloud, world_from_hand: jnp.ndarray) -> jnp.ndarray:
     """(G, 4, 4) grasps -> (G,) predicted success probabilities."""
     inputs = jax.vmap(lambda pose: grasp_input(cloud, pose))(world_from_hand)
-    return jnp.asarray(models.grasp(models.grasp_params, inputs)).reshape(-1)
+    n = inputs.shape[0]
+    if jax.default_backend() != "cpu" or n <= CPU_GRASP_CHUNK:
+        return jnp.asarray(models.grasp(models.grasp_params, inputs)).reshape(-1)
+    pad = -n % CPU_GRASP_CHUNK
+    padded = jnp.concatenate([inputs, jnp.broadcast_to(inputs[:1], (pad, *inputs.shape[1:]))])
+    chunks = padded.reshape(-1, CPU_GRASP_CHUNK, *inputs.shape[1:])
+    out = jax.lax.map(lambda chunk: jnp.asarray(models.grasp(models.grasp_params, chunk)).reshape(-1), chunks)
+    return out.reshape(-1)[:n]
 
 
 def sp_place_probability(models: SPModels, cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarray:

@@ -102,3 +102,19 @@ def test_sp_grasp_input_is_the_closing_region_in_the_hand_frame(scene):
     assert abs(placed[:, 2].min()) < 1e-6 and np.allclose(
         (placed.min(0) + placed.max(0))[:2] / 2, 0.0, atol=1e-6
     )
+
+
+def test_sp_grasp_chunks_on_the_cpu_give_the_batched_probabilities(scene, monkeypatch):
+    import gpp.costs.sp as sp_module
+
+    # a predictor that depends on every input row, so that a chunk boundary or padding error shows
+    def predictor(w, x):
+        return jax.nn.sigmoid(w * jnp.sum(x[..., 1] ** 2 + x[..., 2], axis=-1))
+
+    models = SPModels(predictor, 1.0, None, None)
+    poses = jnp.asarray(np.concatenate([scene["grasps"]] * 2)[:43], jnp.float32)
+    whole = np.asarray(sp_module.sp_grasp_probability(models, scene["cloud"], poses))
+    monkeypatch.setattr(sp_module, "CPU_GRASP_CHUNK", 10)  # 43 grasps: 4 chunks + 7 of padding
+    chunked = np.asarray(sp_module.sp_grasp_probability(models, scene["cloud"], poses))
+    assert chunked.shape == (43,) and len(np.unique(np.round(whole, 6))) > 5
+    np.testing.assert_allclose(chunked, whole, rtol=1e-6)
