@@ -35,6 +35,10 @@ class SPModels:
     grasp_params: Any
     place: Predictor
     place_params: Any
+    # True when the grasp predictor's output does not change when repeated input rows are dropped (a
+    # max-pool encoder such as the shipped PCN networks): on the CPU it then runs on only as many rows as
+    # the closing region has distinct points (CPU_GRASP_ROW_BUCKETS). Leave False for other predictors.
+    grasp_ignores_repeats: bool = False
 
 
 def grasp_input(
@@ -42,15 +46,22 @@ def grasp_input(
 ) -> jnp.ndarray:
     """(128, 3) hand-frame points of the cloud inside the closing region of one grasp, in index order and
     repeated cyclically to fill 128 rows; zeros when the region is empty."""
+    return grasp_input_and_count(cloud, world_from_hand, gripper)[0]
+
+
+def grasp_input_and_count(
+    cloud: ObjectCloud, world_from_hand: jnp.ndarray, gripper: GripperConfig = DEFAULT_GRIPPER
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """grasp_input and the () int32 number of cloud points inside the closing region."""
     cols = hand_columns(world_from_hand, cloud.points)
     inside = cloud.mask & columns_in_region(cols, gripper.closing_half_extents)
-    count = jnp.sum(inside)
+    count = jnp.sum(inside.astype(jnp.int32))
     idx = jnp.nonzero(inside, size=cloud.points.shape[0], fill_value=0)[0]
     rows = jnp.take(idx, jnp.arange(GRASP_INPUT_POINTS) % jnp.maximum(count, 1), mode="clip")
     picked = jnp.stack(
         hand_columns(world_from_hand, jnp.take(cloud.points, rows, axis=0, mode="clip")), axis=-1
     )
-    return jnp.where(count > 0, picked, 0.0)
+    return jnp.where(count > 0, picked, 0.0), count
 
 
 def place_input(cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarray:
@@ -69,19 +80,39 @@ def place_input(cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarr
 # float32 activation of all 500 grasps at once leaves the caches; chunks of 50 were 1.5x (float32) to 2.7x
 # (bfloat16) faster on the 2-core CPU (docs/planning.md). On accelerators the whole batch is one call.
 CPU_GRASP_CHUNK = 50
+# Row counts the grasp network runs on, on the CPU, for a predictor that ignores repeated rows (ours): a
+# closing region with c inside points fills its 128 input rows by repeating them cyclically, so rows
+# 0..min(c, 128)-1 already hold every distinct point, and a max-pool network gives the same output on them.
+# The grasps are sorted by c, and each chunk of CPU_GRASP_CHUNK runs on the smallest bucket that holds its
+# largest c (one `lax.switch` branch per bucket). The network's cost is linear in the rows.
+CPU_GRASP_ROW_BUCKETS = (16, 32, 48, 64, 80, 96, 112, GRASP_INPUT_POINTS)
 
 
 def sp_grasp_probability(models: SPModels, cloud: ObjectCloud, world_from_hand: jnp.ndarray) -> jnp.ndarray:
     """(G, 4, 4) grasps -> (G,) predicted success probabilities."""
-    inputs = jax.vmap(lambda pose: grasp_input(cloud, pose))(world_from_hand)
-    n = inputs.shape[0]
+    inputs, counts = jax.vmap(lambda pose: grasp_input_and_count(cloud, pose))(world_from_hand)
+    n, n_rows = inputs.shape[:2]
+
+    def run(chunk: jnp.ndarray) -> jnp.ndarray:
+        return jnp.asarray(models.grasp(models.grasp_params, chunk)).reshape(-1)
+
     if jax.default_backend() != "cpu" or n <= CPU_GRASP_CHUNK:
-        return jnp.asarray(models.grasp(models.grasp_params, inputs)).reshape(-1)
+        return run(inputs)
     pad = -n % CPU_GRASP_CHUNK
-    padded = jnp.concatenate([inputs, jnp.broadcast_to(inputs[:1], (pad, *inputs.shape[1:]))])
-    chunks = padded.reshape(-1, CPU_GRASP_CHUNK, *inputs.shape[1:])
-    out = jax.lax.map(lambda chunk: jnp.asarray(models.grasp(models.grasp_params, chunk)).reshape(-1), chunks)
-    return out.reshape(-1)[:n]
+    if not models.grasp_ignores_repeats:
+        padded = jnp.concatenate([inputs, jnp.broadcast_to(inputs[:1], (pad, *inputs.shape[1:]))])
+        return jax.lax.map(run, padded.reshape(-1, CPU_GRASP_CHUNK, *inputs.shape[1:])).reshape(-1)[:n]
+    rows = jnp.minimum(counts, n_rows)
+    # sorted by rows; the padding repeats the grasp with the fewest, so it never raises a chunk's bucket
+    order = jnp.argsort(rows)
+    order = jnp.concatenate([order, jnp.full((pad,), order[0])])
+    chunks = inputs[order].reshape(-1, CPU_GRASP_CHUNK, *inputs.shape[1:])
+    need = jnp.max(rows[order].reshape(-1, CPU_GRASP_CHUNK), axis=1)
+    buckets = tuple(b for b in CPU_GRASP_ROW_BUCKETS if b < n_rows) + (n_rows,)
+    which = jnp.searchsorted(jnp.asarray(buckets), need)
+    branches = [lambda chunk, b=b: run(chunk[:, :b]) for b in buckets]
+    out = jax.lax.map(lambda args: jax.lax.switch(args[0], branches, args[1]), (which, chunks))
+    return jnp.zeros(n, out.dtype).at[order[:n]].set(out.reshape(-1)[:n])
 
 
 def sp_place_probability(models: SPModels, cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarray:

@@ -325,7 +325,9 @@ def sp_models(
     place = load_success(place_path or default_sp_weights("place", task), "place")
     if compute_dtype != "float32":
         grasp, place = with_compute_dtype(grasp, compute_dtype), with_compute_dtype(place, compute_dtype)
-    return SPModels(grasp=predict, grasp_params=grasp, place=predict, place_params=place)
+    return SPModels(
+        grasp=predict, grasp_params=grasp, place=predict, place_params=place, grasp_ignores_repeats=True
+    )
 
 
 def sp_predictors(task: str = "packing") -> tuple[Callable, SuccessParams, Callable, SuccessParams]:

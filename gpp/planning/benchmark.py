@@ -46,26 +46,35 @@ def standin_sp() -> SPModels:
     )
 
 
+def _np_grasp_rows(points: np.ndarray, pose: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """(128, 3) a grasp's closing-region points in the hand frame, index order, repeated to 128 rows (zeros
+    when the region is empty): NumPy reference of gpp.costs.sp.grasp_input."""
+    local = (points - pose[:3, 3]) @ pose[:3, :3]
+    inside = local[np.all(np.abs(local) <= half, axis=1)]
+    return inside[np.arange(128) % max(len(inside), 1)] if len(inside) else np.zeros((128, 3))
+
+
+def _np_placed(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """(N, 3) the cloud at a placement with its bottom centre at the origin: NumPy reference of
+    gpp.costs.sp.place_input."""
+    placed = points @ pose[:3, :3].T + pose[:3, 3]
+    return placed - [
+        0.5 * (placed[:, 0].min() + placed[:, 0].max()),
+        0.5 * (placed[:, 1].min() + placed[:, 1].max()),
+        placed[:, 2].min(),
+    ]
+
+
 def np_standin_sp(
     points: np.ndarray, poses: np.ndarray, placements: np.ndarray, half_extents: tuple[float, float, float]
 ) -> tuple[np.ndarray, np.ndarray]:
     """NumPy loop reference of `standin_sp` (grasp and place probabilities)."""
     half = np.asarray(half_extents)
-    grasp = []
-    for pose in poses:
-        local = (points - pose[:3, 3]) @ pose[:3, :3]
-        inside = local[np.all(np.abs(local) <= half, axis=1)]
-        rows = inside[np.arange(128) % max(len(inside), 1)] if len(inside) else np.zeros((128, 3))
-        grasp.append(1.0 / (1.0 + np.exp(-SP_WEIGHT * np.mean(rows[:, 1] ** 2) * 100.0)))
-    place = []
-    for pose in placements:
-        placed = points @ pose[:3, :3].T + pose[:3, 3]
-        bottom = [
-            0.5 * (placed[:, 0].min() + placed[:, 0].max()),
-            0.5 * (placed[:, 1].min() + placed[:, 1].max()),
-            placed[:, 2].min(),
-        ]
-        place.append(1.0 / (1.0 + np.exp(SP_WEIGHT * np.mean(placed[:, 2] - bottom[2]))))
+    grasp = [
+        1.0 / (1.0 + np.exp(-SP_WEIGHT * np.mean(_np_grasp_rows(points, pose, half)[:, 1] ** 2) * 100.0))
+        for pose in poses
+    ]
+    place = [1.0 / (1.0 + np.exp(SP_WEIGHT * np.mean(_np_placed(points, pose)[:, 2]))) for pose in placements]
     return np.array(grasp), np.array(place)
 
 
@@ -110,21 +119,14 @@ def np_network_sp(
     by its own batch-1 call of the jitted predictor. Returns grasp and place probabilities."""
     grasp_fn, place_fn = jax.jit(models.grasp), jax.jit(models.place)
     half = np.asarray(half_extents)
-    grasp = []
-    for pose in poses:
-        local = (points - pose[:3, 3]) @ pose[:3, :3]
-        inside = local[np.all(np.abs(local) <= half, axis=1)]
-        rows = inside[np.arange(128) % max(len(inside), 1)] if len(inside) else np.zeros((128, 3))
-        grasp.append(float(grasp_fn(models.grasp_params, rows[None].astype(np.float32))[0]))
-    place = []
-    for pose in placements:
-        placed = points @ pose[:3, :3].T + pose[:3, 3]
-        placed = placed - [
-            0.5 * (placed[:, 0].min() + placed[:, 0].max()),
-            0.5 * (placed[:, 1].min() + placed[:, 1].max()),
-            placed[:, 2].min(),
-        ]
-        place.append(float(place_fn(models.place_params, placed[None].astype(np.float32))[0]))
+    grasp = [
+        float(grasp_fn(models.grasp_params, _np_grasp_rows(points, pose, half)[None].astype(np.float32))[0])
+        for pose in poses
+    ]
+    place = [
+        float(place_fn(models.place_params, _np_placed(points, pose)[None].astype(np.float32))[0])
+        for pose in placements
+    ]
     return np.array(grasp), np.array(place)
 
 

@@ -118,3 +118,37 @@ def test_sp_grasp_chunks_on_the_cpu_give_the_batched_probabilities(scene, monkey
     chunked = np.asarray(sp_module.sp_grasp_probability(models, scene["cloud"], poses))
     assert chunked.shape == (43,) and len(np.unique(np.round(whole, 6))) > 5
     np.testing.assert_allclose(chunked, whole, rtol=1e-6)
+
+
+def test_sp_grasp_row_buckets_on_the_cpu_give_the_full_row_probabilities(scene, monkeypatch):
+    import dataclasses
+
+    import gpp.costs.sp as sp_module
+    from gpp.costs.sp import grasp_input_and_count
+    from gpp.perception.success import sp_models
+
+    poses = jnp.asarray(np.concatenate([scene["grasps"]] * 3)[:67], jnp.float32)
+    counts = np.asarray(jax.vmap(lambda pose: grasp_input_and_count(scene["cloud"], pose))(poses)[1])
+    assert counts.min() < 48 and len(np.unique(np.minimum(counts, 128) // 16)) >= 2, "several buckets used"
+    monkeypatch.setattr(sp_module, "CPU_GRASP_CHUNK", 8)  # 9 chunks: each runs on its own bucket
+
+    # a max-pool predictor ignores repeated rows: buckets == all 128 rows
+    def max_pool(w, x):
+        return jax.nn.sigmoid(w * jnp.max(x[..., 1] + 2.0 * x[..., 2], axis=-1))
+
+    full = SPModels(max_pool, 30.0, None, None)
+    bucketed = dataclasses.replace(full, grasp_ignores_repeats=True)
+    want = np.asarray(sp_module.sp_grasp_probability(full, scene["cloud"], poses))
+    got = np.asarray(sp_module.sp_grasp_probability(bucketed, scene["cloud"], poses))
+    assert len(np.unique(np.round(want, 5))) > 5
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    # the shipped PCN grasp network too (it sets grasp_ignores_repeats)
+    shipped = sp_models()
+    assert shipped.grasp_ignores_repeats
+    want = np.asarray(
+        sp_module.sp_grasp_probability(
+            dataclasses.replace(shipped, grasp_ignores_repeats=False), scene["cloud"], poses
+        )
+    )
+    got = np.asarray(sp_module.sp_grasp_probability(shipped, scene["cloud"], poses))
+    np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
