@@ -1,0 +1,23 @@
+"""The result files committed under docs/results (the columns the README's tables quote) stay readable by
+the current results reader, and each holds the episodes the docs say it holds."""
+
+from pathlib import Path
+
+from gpp.evaluation.results import complete_records, config_key, read_records
+
+RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
+
+
+def test_committed_result_files_load_with_complete_episodes():
+    files = sorted(RESULTS.glob("*.jsonl"))
+    assert files, f"no result files under {RESULTS}"
+    for path in files:
+        episodes, steps = complete_records(read_records(path)[0])
+        assert episodes and steps, path.name
+        assert len({config_key(e["config"]) for e in episodes}) == 1, f"{path.name}: one configuration per file"
+        numbers = sorted(e["episode"] for e in episodes)
+        assert numbers == list(range(len(numbers))), f"{path.name}: episodes 0..n-1 without gaps"
+        config = episodes[0]["config"]
+        assert path.name == f"{config['task']}_{config['split']}_{config['cost']}_{config['perception']}.jsonl"
+    gq = complete_records(read_records(RESULTS / "packing_test1_gq_full.jsonl")[0])[0]
+    assert len(gq) == 100  # docs/episodes.md, eleventh session
