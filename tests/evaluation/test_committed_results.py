@@ -14,10 +14,12 @@ def test_committed_result_files_load_with_complete_episodes():
     for path in files:
         episodes, steps = complete_records(read_records(path)[0])
         assert episodes and steps, path.name
-        assert len({config_key(e["config"]) for e in episodes}) == 1, f"{path.name}: one configuration per file"
+        keys = {config_key(e["config"]) for e in episodes}
+        assert len(keys) == 1, f"{path.name}: one configuration per file"
         numbers = sorted(e["episode"] for e in episodes)
         assert numbers == list(range(len(numbers))), f"{path.name}: episodes 0..n-1 without gaps"
         config = episodes[0]["config"]
-        assert path.name == f"{config['task']}_{config['split']}_{config['cost']}_{config['perception']}.jsonl"
+        name = "_".join(str(config[k]) for k in ("task", "split", "cost", "perception"))
+        assert path.name == f"{name}.jsonl"
     gq = complete_records(read_records(RESULTS / "packing_test1_gq_full.jsonl")[0])[0]
     assert len(gq) == 100  # docs/episodes.md, eleventh session
