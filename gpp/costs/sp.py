@@ -77,7 +77,7 @@ def place_input(cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarr
 
 
 # On the CPU the grasp network runs over the grasps in chunks of this many (`jax.lax.map`): a (G * 128, 1024)
-# float32 activation of all 500 grasps at once leaves the caches; chunks of 50 were 1.5x (float32) to 2.7x
+# float32 activation of all 500 grasps at once leaves the caches; chunks of 50 were 1.4x (float32) to 2.9x
 # (bfloat16) faster on the 2-core CPU (docs/planning.md). On accelerators the whole batch is one call.
 CPU_GRASP_CHUNK = 50
 # Row counts the grasp network runs on, on the CPU, for a predictor that ignores repeated rows (ours): a
@@ -99,16 +99,17 @@ def sp_grasp_probability(models: SPModels, cloud: ObjectCloud, world_from_hand: 
     if jax.default_backend() != "cpu" or n <= CPU_GRASP_CHUNK:
         return run(inputs)
     pad = -n % CPU_GRASP_CHUNK
-    if not models.grasp_ignores_repeats:
-        padded = jnp.concatenate([inputs, jnp.broadcast_to(inputs[:1], (pad, *inputs.shape[1:]))])
-        return jax.lax.map(run, padded.reshape(-1, CPU_GRASP_CHUNK, *inputs.shape[1:])).reshape(-1)[:n]
-    rows = jnp.minimum(counts, n_rows)
+    if models.grasp_ignores_repeats:
+        rows = jnp.minimum(counts, n_rows)
+        buckets = tuple(b for b in CPU_GRASP_ROW_BUCKETS if b < n_rows) + (n_rows,)
+    else:  # every grasp on all its rows: one bucket, and the stable sort keeps the grasps in order
+        rows = jnp.full(n, n_rows)
+        buckets = (n_rows,)
     # sorted by rows; the padding repeats the grasp with the fewest, so it never raises a chunk's bucket
-    order = jnp.argsort(rows)
+    order = jnp.argsort(rows, stable=True)
     order = jnp.concatenate([order, jnp.full((pad,), order[0])])
     chunks = inputs[order].reshape(-1, CPU_GRASP_CHUNK, *inputs.shape[1:])
     need = jnp.max(rows[order].reshape(-1, CPU_GRASP_CHUNK), axis=1)
-    buckets = tuple(b for b in CPU_GRASP_ROW_BUCKETS if b < n_rows) + (n_rows,)
     which = jnp.searchsorted(jnp.asarray(buckets), need)
     branches = [lambda chunk, b=b: run(chunk[:, :b]) for b in buckets]
     out = jax.lax.map(lambda args: jax.lax.switch(args[0], branches, args[1]), (which, chunks))
