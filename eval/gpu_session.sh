@@ -6,7 +6,8 @@
 #               PERCEPTION_RESUME=assets/weights continues from the shipped weights; PERCEPTION_ARGS adds
 #               arguments of train/perception_train.py, e.g. "--shape-steps 100000") -> $OUT/seg, $OUT/comp
 #   sp          generate SP data with the shipped perception weights and train both SP networks
-#               (train/sp_gpu_job.sh; SP_DATA_S, SP_TRAIN_S) -> $OUT/spg, $OUT/spp params, $OUT/sp_meta.tar.gz; the new
+#               (train/sp_train.py --recipe $SP_RECIPE, default full; SP_DATA_S, SP_TRAIN_S, SP_TEST_DATA)
+#               -> $OUT/spg, $OUT/spp params, $OUT/sp_meta.tar.gz; the new
 #               networks replace the shipped ones for the later stages of the call (SP_INSTALL=0: not)
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
 #   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
@@ -59,7 +60,7 @@ if [[ $stages == *" perception "* ]]; then
   rm -rf "$OUT/weights" "$OUT/eval_gpu" "$OUT/speed.log"
 fi
 if [[ $stages == *" sp "* ]]; then
-  XLA_PYTHON_CLIENT_MEM_FRACTION=0.7 timeout "$(left)" python3 train/sp_train.py --recipe full \
+  XLA_PYTHON_CLIENT_MEM_FRACTION=0.7 timeout "$(left)" python3 train/sp_train.py --recipe "${SP_RECIPE:-full}" \
     --workers "$(nproc)" --data-dir /tmp/spdata --out /tmp/sp --data-budget-s "${SP_DATA_S:-230}" \
     --train-seconds "${SP_TRAIN_S:-60}" 2>&1 | quiet | tee "$OUT/sp_job.log" | tail -40
   flatten /tmp/sp/weights/sp_grasp/default "$OUT/spg"
@@ -69,6 +70,12 @@ if [[ $stages == *" sp "* ]]; then
   # params files (unpack with `tar xzf sp_meta.tar.gz` in the fetched folder)
   (cd "$OUT" && tar czf sp_meta.tar.gz $(ls spg/*.json spp/*.json sp_job.log 2>/dev/null) \
     && rm -f spg/*.json spp/*.json sp_job.log)
+  # SP_TEST_DATA=1: the test1/test2 datasets come back too (sp_test.tar.gz, split in 15 MB parts; rejoin with
+  # `cat sp_test.tar.gz.part.* | tar xz`), so other networks (e.g. the shipped ones) can be scored locally on
+  # the very samples this call's networks were
+  if [ "${SP_TEST_DATA:-0}" = 1 ] && [ -d /tmp/spdata/test1 ]; then
+    tar czf /tmp/sp_test.tar.gz -C /tmp/spdata test1 test2 && split -b 15M /tmp/sp_test.tar.gz "$OUT/sp_test.tar.gz.part."
+  fi
   # later stages of this call (planner bench, eval) use the new networks: they replace the shipped ones in the
   # device's copy of the tree (SP_INSTALL=0 keeps the shipped ones)
   if [ "${SP_INSTALL:-1}" = 1 ] && [ -f /tmp/sp/weights/sp_grasp/default/params.msgpack ] \

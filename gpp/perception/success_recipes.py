@@ -85,6 +85,22 @@ def _full() -> SPRecipe:
     return SPRecipe(name="full")
 
 
+# The "narrow" networks (ours, not the reference code's): the PCN encoder at a quarter of the reference widths
+# and a 256-wide head. The grasp network costs about 16x fewer multiply-adds per grasp (51 k instead of 819 k
+# per input point, almost all in the encoder's second MLP), which is what the sp cost's planning time on a
+# CPU is made of (docs/planning.md); with ~11 k training grasps it also has far fewer parameters to overfit.
+NARROW_WIDTHS = {"encoder_widths1": (32, 64), "encoder_widths2": (128, 256), "head_widths": (256, 256)}
+
+
+def _narrow() -> SPRecipe:
+    """The full recipe's data and training with the NARROW_WIDTHS networks (GPU job, SP_RECIPE=narrow)."""
+    return SPRecipe(
+        name="narrow",
+        grasp_model=SuccessConfig.for_kind("grasp", **NARROW_WIDTHS),
+        place_model=SuccessConfig.for_kind("place", **NARROW_WIDTHS),
+    )
+
+
 def _cpu() -> SPRecipe:
     """The fallback when no GPU call is possible: fewer scenes and narrower networks, one CPU process."""
     narrow = {"encoder_widths1": (64, 128), "encoder_widths2": (256, 256), "head_widths": (256, 256)}
@@ -103,7 +119,7 @@ def _cpu() -> SPRecipe:
     )
 
 
-RECIPES = {"tiny": _tiny, "full": _full, "cpu": _cpu}
+RECIPES = {"tiny": _tiny, "full": _full, "narrow": _narrow, "cpu": _cpu}
 
 
 def get_recipe(name: str, **overrides) -> SPRecipe:

@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from flax import nnx
 
 from gpp.errors import GppError
 from gpp.geometry.gripper import DEFAULT_GRIPPER
@@ -125,6 +126,34 @@ def test_bfloat16_compute_keeps_the_parameters_and_the_predictions():
     )
     with pytest.raises(GppError, match="bfloat16, float32"):
         with_compute_dtype(params, "float16")
+
+
+def _encoder_weights(params) -> int:
+    """Per-point multiply-adds of the PCN encoder: the sizes of its shared MLPs' kernels."""
+    state = nnx.to_pure_dict(params.state)["encoder"]
+    return sum(int(np.size(x)) for path, x in _leaves(state) if path[-1] == "kernel")
+
+
+def _leaves(tree, path=()):
+    if isinstance(tree, dict):
+        for key, value in tree.items():
+            yield from _leaves(value, (*path, key))
+    else:
+        yield path, tree
+
+
+def test_narrow_recipe_cuts_the_grasp_encoder_16x():
+    from gpp.perception.success_recipes import get_recipe
+
+    full, narrow = get_recipe("full"), get_recipe("narrow")
+    assert narrow.shards == full.shards and narrow.grasp_train == full.grasp_train  # same data and schedule
+    big, small = init_success(full.grasp_model), init_success(narrow.grasp_model, seed=1)
+    ratio = _encoder_weights(big) / _encoder_weights(small)
+    assert 15 < ratio < 17, ratio
+    inputs = jnp.asarray(np.random.default_rng(5).normal(0, 0.02, (4, 128, 3)), jnp.float32)
+    probs = np.asarray(jax.jit(predict)(small, inputs))
+    assert probs.shape == (4,) and np.all((probs >= 0) & (probs <= 1))
+    assert small.config.min_points == MIN_GRASP_POINTS  # the grasp kind's gate is kept
 
 
 def _toy_grasps(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
