@@ -53,7 +53,8 @@ class Args:
     """Candidates per object for the table of which check rejects the sampler's candidates (0: skip)."""
     sp: str = "shipped"
     """Predictors of the sp cost: shipped (the trained networks under assets/weights, as `gpp eval --cost sp`
-    uses) or standin (cheap sigmoid stand-ins, the benchmark's sp before the networks shipped)."""
+    uses), narrow (the shipped narrow weight set, `gpp eval --sp-weights narrow`) or standin (cheap sigmoid
+    stand-ins, the benchmark's sp before the networks shipped)."""
     sp_dtype: str = "float32"
     """Compute dtype of the shipped SP networks: float32 or bfloat16 (float32 accumulation)."""
 
@@ -130,7 +131,7 @@ def main(args: Args) -> None:
             return float(np.median([r[key] for r in rs]))
 
         table.add_row(
-            (f"sp ({args.sp}, {args.sp_dtype})" if args.sp == "shipped" else "sp (standin)")
+            (f"sp ({args.sp}, {args.sp_dtype})" if args.sp != "standin" else "sp (standin)")
             if row["cost"] == "sp"
             else row["cost"],
             f"{sum(r['found'] for r in jitted)}/{len(jitted)}",

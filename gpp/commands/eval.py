@@ -57,6 +57,9 @@ class Args:
     sp_dtype: str = "float32"
     """Compute dtype of the sp cost's networks: float32, or bfloat16 (products in bfloat16 with float32
     accumulation: several times faster on CPUs with AMX and on GPUs, probabilities within about 1e-3)."""
+    sp_weights: str = "default"
+    """Shipped weight set of the sp cost's networks: default (the reference widths) or narrow (ours: a PCN
+    encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU)."""
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds
@@ -126,6 +129,7 @@ def run(args: Args) -> int:
             execution=args.execution,
             obstacle_min_certainty=args.obstacle_min_certainty,
             sp_dtype=args.sp_dtype,
+            sp_weights=args.sp_weights,
         )
         for cost in _names(args.cost, "cost")
         for mode in _names(args.perception, "perception")

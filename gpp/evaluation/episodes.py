@@ -92,6 +92,9 @@ class EpisodeConfig:
     # the "sp" cost's networks compute in this dtype (gpp.perception.success.COMPUTE_DTYPES; bfloat16:
     # bfloat16 products with float32 accumulation, several times faster on CPUs with AMX and on GPUs)
     sp_dtype: str = "float32"
+    # the "sp" cost's shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the reference
+    # widths, or "narrow", ours: 16x fewer operations per grasp point)
+    sp_weights: str = "default"
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -112,10 +115,12 @@ class EpisodeConfig:
             raise GppError(f"grasp_collision_margin must be >= 0, got {self.grasp_collision_margin}")
         if not 0.0 <= self.obstacle_min_certainty <= 1.0:
             raise GppError(f"obstacle_min_certainty must be in [0, 1], got {self.obstacle_min_certainty}")
-        from gpp.perception.success import COMPUTE_DTYPES
+        from gpp.perception.success import COMPUTE_DTYPES, SP_WEIGHT_SETS
 
         if self.sp_dtype not in COMPUTE_DTYPES:
             raise unknown_name("SP compute dtype", self.sp_dtype, COMPUTE_DTYPES)
+        if self.sp_weights not in SP_WEIGHT_SETS:
+            raise unknown_name("SP weight set", self.sp_weights, SP_WEIGHT_SETS)
         if self.cloud_points < 16:
             raise GppError(f"cloud_points must be >= 16, got {self.cloud_points}")
 
@@ -213,11 +218,11 @@ def load_sp(config: EpisodeConfig) -> Any:
     from gpp.perception.success import KINDS, default_sp_weights, sp_models
 
     for kind in KINDS:
-        path = default_sp_weights(kind, config.task)
+        path = default_sp_weights(kind, config.task, config.sp_weights)
         for name in ("config.json", "params.msgpack"):
             if not (path / name).is_file():
                 raise _missing(path / name, f"the SP {kind} success network weights of the 'sp' cost")
-    return sp_models(config.task, compute_dtype=config.sp_dtype)
+    return sp_models(config.task, compute_dtype=config.sp_dtype, weights=config.sp_weights)
 
 
 def task_cost_config(task_config: Any) -> Any:
@@ -235,7 +240,7 @@ def task_cost_config(task_config: Any) -> Any:
 
 # EpisodeConfig fields added after results files were first written: left out of the results key while at
 # their default, so the keys (and resumption) of earlier runs are unchanged
-_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype")
+_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype", "sp_weights")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 
 _MOTION_LOCK = threading.Lock()

@@ -280,10 +280,21 @@ def load_success(path: str | Path, expected_kind: str | None = None) -> SuccessP
     return params.replace(state=state)
 
 
-def default_sp_weights(kind: str, task: str = "packing") -> Path:
-    """Shipped weights of an SP kind: assets/weights/sp_<kind>/<task>, else .../sp_<kind>/default."""
+# Shipped SP weight sets: "default" (the reference widths of DESIGN.md, per task where one is shipped) and
+# "narrow" (ours: gpp.perception.success_recipes.NARROW_WIDTHS, 16x fewer multiply-adds per grasp point, the
+# fast choice for the sp cost on a CPU). A set is assets/weights/sp_<kind>/<name>/.
+SP_WEIGHT_SETS = ("default", "narrow")
+
+
+def default_sp_weights(kind: str, task: str = "packing", weights: str = "default") -> Path:
+    """Shipped weights of an SP kind. weights "default": assets/weights/sp_<kind>/<task>, else
+    .../sp_<kind>/default; another of SP_WEIGHT_SETS: .../sp_<kind>/<weights>."""
     if kind not in KINDS:
         raise unknown_name("SP network kind", kind, KINDS)
+    if weights not in SP_WEIGHT_SETS:
+        raise unknown_name("SP weight set", weights, SP_WEIGHT_SETS)
+    if weights != "default":
+        return WEIGHTS_DIR / WEIGHT_DIRS[kind] / weights
     task_dir = WEIGHTS_DIR / WEIGHT_DIRS[kind] / task
     return task_dir if (task_dir / "config.json").is_file() else WEIGHTS_DIR / WEIGHT_DIRS[kind] / "default"
 
@@ -316,13 +327,15 @@ def sp_models(
     grasp_path: str | Path | None = None,
     place_path: str | Path | None = None,
     compute_dtype: str = "float32",
+    weights: str = "default",
 ):
-    """The shipped SP networks as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs),
-    computing in compute_dtype (`with_compute_dtype`)."""
+    """The shipped SP networks (the weight set `weights` of SP_WEIGHT_SETS, or the given checkpoint
+    directories) as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs), computing in
+    compute_dtype (`with_compute_dtype`)."""
     from gpp.costs.sp import SPModels
 
-    grasp = load_success(grasp_path or default_sp_weights("grasp", task), "grasp")
-    place = load_success(place_path or default_sp_weights("place", task), "place")
+    grasp = load_success(grasp_path or default_sp_weights("grasp", task, weights), "grasp")
+    place = load_success(place_path or default_sp_weights("place", task, weights), "place")
     if compute_dtype != "float32":
         grasp, place = with_compute_dtype(grasp, compute_dtype), with_compute_dtype(place, compute_dtype)
     return SPModels(

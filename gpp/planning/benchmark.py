@@ -149,12 +149,13 @@ class _ReferenceSP:
         return -0.5 * np.log(np.clip(g, floor, 1.0)), -0.5 * np.log(np.clip(p, floor, 1.0))
 
 
-SP_MODELS = ("shipped", "standin")
+SP_MODELS = ("shipped", "narrow", "standin")
 
 
 def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | None:
-    """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights computing in
-    compute_dtype (GppError naming the missing file), "standin" -> None (`standin_sp`)."""
+    """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (the default
+    weight set), "narrow" -> the shipped narrow set, both computing in compute_dtype (GppError naming the
+    missing file); "standin" -> None (`standin_sp`)."""
     if name not in SP_MODELS:
         raise unknown_name("SP models", name, SP_MODELS)
     if name == "standin":
@@ -162,7 +163,7 @@ def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | No
     from gpp.perception.success import sp_models
 
     try:
-        return sp_models(compute_dtype=compute_dtype)
+        return sp_models(compute_dtype=compute_dtype, weights="narrow" if name == "narrow" else "default")
     except GppError as error:
         raise GppError(
             f"{error} (restore assets/weights, or time the stand-in predictors: --sp standin)"

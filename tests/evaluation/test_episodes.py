@@ -94,6 +94,10 @@ def test_results_config_names_the_configuration_and_seed():
     assert ep.EpisodeConfig(sp_dtype="bfloat16").results_config(3)["sp_dtype"] == "bfloat16"
     with pytest.raises(GppError, match="bfloat16, float32"):
         ep.EpisodeConfig(sp_dtype="float16")
+    assert "sp_weights" not in key
+    assert ep.EpisodeConfig(sp_weights="narrow").results_config(3)["sp_weights"] == "narrow"
+    with pytest.raises(GppError, match="default, narrow"):
+        ep.EpisodeConfig(sp_weights="wide")
 
 
 def test_episode_seeds_depend_on_seed_and_index_only():

@@ -49,11 +49,12 @@ def test_sp_benchmark_plans_alike_with_both_scorers(shipped_sp):
 
 
 def test_sp_models_are_named_and_missing_weights_explained(tmp_path, monkeypatch):
-    with pytest.raises(GppError, match="shipped, standin"):
+    with pytest.raises(GppError, match="narrow, shipped, standin"):
         sp_for_benchmark("trained")
     assert sp_for_benchmark("standin") is None
     import gpp.perception.success as success
 
     monkeypatch.setattr(success, "WEIGHTS_DIR", tmp_path)
-    with pytest.raises(GppError, match="--sp standin"):
-        sp_for_benchmark("shipped")
+    for name in ("shipped", "narrow"):
+        with pytest.raises(GppError, match="--sp standin"):
+            sp_for_benchmark(name)
