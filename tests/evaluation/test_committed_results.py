@@ -23,3 +23,5 @@ def test_committed_result_files_load_with_complete_episodes():
         assert path.name == f"{name}.jsonl"
     gq = complete_records(read_records(RESULTS / "packing_test1_gq_full.jsonl")[0])[0]
     assert len(gq) == 100  # docs/episodes.md, eleventh session
+    cu = complete_records(read_records(RESULTS / "packing_test1_cu_full.jsonl")[0])[0]
+    assert len(cu) == 100  # docs/episodes.md, twelfth session
