@@ -262,9 +262,11 @@ def bench_settle(objects, args: Args, config: S.SceneConfig, batch: int, mjx: bo
     row["mujoco_scenes"] = n_c
     if mjx:
         j_config = dataclasses.replace(group, physics=P.PhysicsConfig("mjx"))
+        # the timed call repeats the compiling call's seed: a seed draws the scenes' object order, and each
+        # order is its own MJX model (its own ~50 s compilation), so another seed would time a compilation
         S.make_scenes(args.task, list(objects), batch, args.seed + 2, j_config)  # compile
         start = time.perf_counter()
-        S.make_scenes(args.task, list(objects), batch, args.seed + 3, j_config)
+        S.make_scenes(args.task, list(objects), batch, args.seed + 2, j_config)
         row["mjx"] = batch / (time.perf_counter() - start)
         row["mjx_vs_rollout"] = row["mjx"] / row["mujoco_rollout"]
     return row, scenes

@@ -164,7 +164,12 @@ def _simulate_mujoco(
 
 # ----------------------------------------------------------------------------------------------- MJX
 
-_MJX_CACHE: dict[int, tuple[mujoco.MjModel, object, dict[int, Callable]]] = {}
+_MJX_CACHE: dict[int, tuple[mujoco.MjModel, object]] = {}
+# Jitted rollouts keyed by the MJX model's pytree structure (its static fields: geom types, collision data,
+# sizes) and the step count, not by the MjModel object: worlds rebuilt from the same objects and fixtures
+# (every `make_scenes` call builds its own) share one compiled function instead of paying MJX's ~50 s
+# compilation again (the twelfth session's GPU settle rows were that compilation). At most 8 are kept.
+_MJX_FNS: dict[tuple[object, int], Callable] = {}
 
 
 def import_mjx():
@@ -175,7 +180,8 @@ def import_mjx():
 
 
 def _mjx_rollout_fn(model: mujoco.MjModel, n_steps: int) -> tuple[object, Callable]:
-    """(mjx model, jitted fn(mx, qpos (B,nq), qvel (B,nv)) -> (qpos, qvel)), cached per model and n_steps."""
+    """(mjx model, jitted fn(mx, qpos (B,nq), qvel (B,nv)) -> (qpos, qvel)); the device model is cached per
+    MjModel, the function per model structure and n_steps (_MJX_FNS)."""
     import jax
 
     mjx = import_mjx()
@@ -183,10 +189,12 @@ def _mjx_rollout_fn(model: mujoco.MjModel, n_steps: int) -> tuple[object, Callab
     if entry is None or entry[0] is not model:
         if len(_MJX_CACHE) > 8:
             _MJX_CACHE.clear()
-        entry = (model, mjx.put_model(model), {})
+        entry = (model, mjx.put_model(model))
         _MJX_CACHE[id(model)] = entry
-    _, mx, fns = entry
-    if n_steps not in fns:
+    mx = entry[1]
+    key = (jax.tree.structure(mx), n_steps)
+    fn = _MJX_FNS.get(key)
+    if fn is None:
 
         def one_scene(mx, qpos, qvel):
             data = mjx.make_data(mx).replace(qpos=qpos, qvel=qvel)
@@ -197,8 +205,10 @@ def _mjx_rollout_fn(model: mujoco.MjModel, n_steps: int) -> tuple[object, Callab
             data, _ = jax.lax.scan(body, data, None, length=n_steps)
             return data.qpos, data.qvel
 
-        fns[n_steps] = jax.jit(jax.vmap(one_scene, in_axes=(None, 0, 0)))
-    return mx, fns[n_steps]
+        if len(_MJX_FNS) >= 8:
+            _MJX_FNS.pop(next(iter(_MJX_FNS)))
+        fn = _MJX_FNS[key] = jax.jit(jax.vmap(one_scene, in_axes=(None, 0, 0)))
+    return mx, fn
 
 
 def _simulate_mjx(

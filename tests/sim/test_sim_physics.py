@@ -69,3 +69,22 @@ def test_mjx_and_mujoco_settle_a_box_to_the_same_pose():
     # settled flat on the table: rotated back to identity, bottom at the table
     assert abs(pose_c[2, 2]) > 0.999 and abs(pose_c[2, 3] - frames.TABLE_Z) < 1e-3
     assert np.abs(v_c).max() < 0.02 and np.abs(v_j).max() < 0.02
+
+
+def test_mjx_rollouts_are_shared_by_worlds_of_the_same_objects():
+    """A world rebuilt from the same objects (every make_scenes call builds its own) reuses the compiled MJX
+    rollout; a world of other objects does not."""
+    box = box_object("a", (0.05, 0.04, 0.03))
+    first, again = W.build_world([box]), W.build_world([box])
+    other = W.build_world([prism_object("p", 0.03, 0.05)])
+    assert first.model is not again.model
+    _, fn = P._mjx_rollout_fn(first.model, 7)
+    assert P._mjx_rollout_fn(again.model, 7)[1] is fn
+    assert P._mjx_rollout_fn(first.model, 8)[1] is not fn
+    assert P._mjx_rollout_fn(other.model, 7)[1] is not fn
+    qpos = np.stack([first.qpos_from_poses(np.eye(4)[None] + 0.0)] * 2)
+    qpos[:, 2] = frames.TABLE_Z + 0.05
+    qvel = np.zeros((2, first.model.nv))
+    q_a, _ = P.simulate(first.model, qpos, qvel, 7, P.PhysicsConfig("mjx"))
+    q_b, _ = P.simulate(again.model, qpos, qvel, 7, P.PhysicsConfig("mjx"))
+    np.testing.assert_array_equal(q_a, q_b)
