@@ -57,6 +57,8 @@ class Args:
     stand-ins, the benchmark's sp before the networks shipped)."""
     sp_dtype: str = "float32"
     """Compute dtype of the shipped SP networks: float32 or bfloat16 (float32 accumulation)."""
+    early_stop: bool = True
+    """Algorithm 1's early stop (off: every object runs all iterations, the worst case per object)."""
 
 
 def main(args: Args) -> None:
@@ -84,6 +86,7 @@ def main(args: Args) -> None:
         motion_planning=args.motion,
         feasibility=args.feasibility,
         pipeline=args.pipeline,
+        early_stop=args.early_stop,
     )
     names = [args.categories[i % len(args.categories)] for i in range(args.objects)]
     rejections = []

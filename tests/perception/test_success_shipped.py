@@ -1,12 +1,16 @@
-"""The shipped SP weights in the `sp` cost: a clearly antipodal grasp on a box outranks a clearly
-non-antipodal one."""
+"""The shipped SP weight sets in the `sp` cost: a clearly antipodal grasp on a box outranks a clearly
+non-antipodal one, with the reference-width networks and with the narrow ones."""
 
 import numpy as np
 import pytest
 
-from gpp.perception.success import default_sp_weights
+from gpp.perception.success import SP_WEIGHT_SETS, default_sp_weights
 
-SHIPPED = all((default_sp_weights(k) / "params.msgpack").is_file() for k in ("grasp", "place"))
+
+def _shipped(weights: str) -> bool:
+    return all(
+        (default_sp_weights(k, weights=weights) / "params.msgpack").is_file() for k in ("grasp", "place")
+    )
 
 
 def _box_cloud(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -30,8 +34,11 @@ def _top_down_grasp(closing_direction: np.ndarray, centre: np.ndarray) -> np.nda
     return pose
 
 
-@pytest.mark.skipif(not SHIPPED, reason="no SP weights shipped under assets/weights/sp_grasp, sp_place yet")
-def test_sp_cost_ranks_antipodal_grasp_above_non_antipodal():
+@pytest.mark.parametrize("weights", SP_WEIGHT_SETS)
+def test_sp_cost_ranks_antipodal_grasp_above_non_antipodal(weights):
+    assert _shipped(weights), (
+        f"the {weights!r} SP weight set is missing under assets/weights/sp_grasp, sp_place"
+    )
     from gpp.costs.inputs import make_object_cloud
     from gpp.costs.scoring import score_grasps_and_places
     from gpp.geometry.placements import sample_temporary_places
@@ -44,7 +51,7 @@ def test_sp_cost_ranks_antipodal_grasp_above_non_antipodal():
     diagonal = _top_down_grasp(np.array([0.05, 0.07, 0.0]), centre)  # corner to corner: 36 deg off
     places = sample_temporary_places(points, 2, 0).placed_from_cloud
     scores = score_grasps_and_places(
-        "sp", cloud, uncertainties, np.stack([antipodal, diagonal]), places, sp=sp_models()
+        "sp", cloud, uncertainties, np.stack([antipodal, diagonal]), places, sp=sp_models(weights=weights)
     )
     probs = np.asarray(scores.grasp_probs)
     assert probs[0] > probs[1], probs
