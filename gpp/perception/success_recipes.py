@@ -1,6 +1,7 @@
 """Recipes of the SP networks: data (train, a held-out val of the train split for calibration, test1,
 test2), the two networks' sizes and schedules, and the run that generates, trains, calibrates, saves and
-evaluates. "tiny" is the CPU configuration of the tests; "full" is the GPU job (train/sp_gpu_job.sh); "cpu" is
+evaluates. "tiny" is the CPU configuration of the tests; "full" is the GPU job (train/sp_gpu_job.sh);
+"narrow" is the full recipe with networks at a quarter of the widths (the shipped narrow weight set); "cpu" is
 the smaller fallback trained on a CPU."""
 
 from __future__ import annotations
@@ -88,12 +89,14 @@ def _full() -> SPRecipe:
 # The "narrow" networks (ours, not the reference code's): the PCN encoder at a quarter of the reference widths
 # and a 256-wide head. The grasp network costs about 16x fewer multiply-adds per grasp (51 k instead of 819 k
 # per input point, almost all in the encoder's second MLP), which is what the sp cost's planning time on a
-# CPU is made of (docs/planning.md); with ~11 k training grasps it also has far fewer parameters to overfit.
+# CPU is made of (docs/planning.md); with ~16 k training grasps it also has far fewer parameters to overfit.
 NARROW_WIDTHS = {"encoder_widths1": (32, 64), "encoder_widths2": (128, 256), "head_widths": (256, 256)}
 
 
 def _narrow() -> SPRecipe:
-    """The full recipe's data and training with the NARROW_WIDTHS networks (GPU job, SP_RECIPE=narrow)."""
+    """The full recipe's data and training with the NARROW_WIDTHS networks: `eval/gpu_session.sh` with
+    SP_RECIPE=narrow, or the CPU (`train/sp_train.py --recipe narrow --workers 2`, about 53 min on 2
+    cores; the shipped assets/weights/sp_*/narrow)."""
     return SPRecipe(
         name="narrow",
         grasp_model=SuccessConfig.for_kind("grasp", **NARROW_WIDTHS),
