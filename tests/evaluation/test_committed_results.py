@@ -19,7 +19,9 @@ def test_committed_result_files_load_with_complete_episodes():
         numbers = sorted(e["episode"] for e in episodes)
         assert numbers == list(range(len(numbers))), f"{path.name}: episodes 0..n-1 without gaps"
         config = episodes[0]["config"]
-        name = "_".join(str(config[k]) for k in ("task", "split", "cost", "perception"))
+        name = "_".join(str(config[k]) for k in ("task", "split", "cost", "perception")).replace("+", "-")
+        if "sp_weights" in config:  # a non-default SP weight set is named too (gpp eval writes it unnamed)
+            name += f"_{config['sp_weights']}"
         assert path.name == f"{name}.jsonl"
     gq = complete_records(read_records(RESULTS / "packing_test1_gq_full.jsonl")[0])[0]
     assert len(gq) == 100  # docs/episodes.md, eleventh session
