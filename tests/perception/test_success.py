@@ -130,16 +130,8 @@ def test_bfloat16_compute_keeps_the_parameters_and_the_predictions():
 
 def _encoder_weights(params) -> int:
     """Per-point multiply-adds of the PCN encoder: the sizes of its shared MLPs' kernels."""
-    state = nnx.to_pure_dict(params.state)["encoder"]
-    return sum(int(np.size(x)) for path, x in _leaves(state) if path[-1] == "kernel")
-
-
-def _leaves(tree, path=()):
-    if isinstance(tree, dict):
-        for key, value in tree.items():
-            yield from _leaves(value, (*path, key))
-    else:
-        yield path, tree
+    leaves = jax.tree.leaves_with_path(nnx.to_pure_dict(params.state)["encoder"])
+    return sum(int(np.size(x)) for path, x in leaves if path[-1].key == "kernel")
 
 
 def test_narrow_recipe_cuts_the_grasp_encoder_16x():
