@@ -59,10 +59,11 @@ class Args:
     """The issue's anchor instead of the task scene: 6 convex 12-sided cylinders dropped into the packing box,
     every pair colliding (box walls included); env-steps/s only."""
     mjx_variants: tuple[str, ...] = ()
-    """MJX settings to sweep at each batch after the main rows, each "v=16,i=4,p=-1,c=-1" (hull vertices,
-    solver iterations, max_geom_pairs, max_contact_points; omitted keys keep the main settings): MJX
-    env-steps/s only, with the final object positions' distance from the main settings' after the same steps
-    from the same drop states, so a faster setting that changes the physics shows it."""
+    """MJX settings to sweep at each batch after the main rows, each "v=16,i=4,l=6,p=-1,c=-1" (hull
+    vertices, solver iterations, line-search iterations, max_geom_pairs, max_contact_points; omitted keys
+    keep the main settings): MJX env-steps/s only, with the final object positions' distance from the main
+    settings' after the same steps from the same drop states, so a faster setting that changes the physics
+    shows it."""
 
 
 def _timed(fn, repeat: int = 1) -> float:
@@ -172,7 +173,13 @@ def bench_steps(world: W.World, qpos: np.ndarray, steps: int, cap: int, on_gpu: 
     return row
 
 
-VARIANT_KEYS = {"v": "max_hull_vertices", "i": "iterations", "p": "max_geom_pairs", "c": "max_contact_points"}
+VARIANT_KEYS = {
+    "v": "max_hull_vertices",
+    "i": "iterations",
+    "l": "ls_iterations",
+    "p": "max_geom_pairs",
+    "c": "max_contact_points",
+}
 
 
 def parse_variant(text: str) -> dict[str, int]:
