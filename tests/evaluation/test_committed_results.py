@@ -27,3 +27,5 @@ def test_committed_result_files_load_with_complete_episodes():
     assert len(gq) == 100  # docs/episodes.md, eleventh session
     cu = complete_records(read_records(RESULTS / "packing_test1_cu_full.jsonl")[0])[0]
     assert len(cu) == 100  # docs/episodes.md, twelfth session
+    sp_narrow = complete_records(read_records(RESULTS / "packing_test1_sp_full_narrow.jsonl")[0])[0]
+    assert len(sp_narrow) == 100  # docs/episodes.md, thirteenth session
