@@ -99,12 +99,16 @@ sp_cost=""
 [ -f assets/weights/sp_grasp/default/config.json ] && sp_cost=sp
 # largest batch first: each batch size pays its own MJX compilation (about 50 s), and JSON is written per batch
 # shellcheck disable=SC2086
-# SIM_VARIANTS="v=8 v=12 c=16": MJX settings swept at each batch after its main row (eval/bench_sim.py)
-bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-vertices 16 --iterations 4 \
-  ${SIM_VARIANTS:+--mjx-variants $SIM_VARIANTS}
+# SIM_VARIANTS="l=3 i=3,l=3 v=16": MJX settings swept at each batch after its main row (eval/bench_sim.py);
+# SIM_HULL: vertices per collision hull (8: the fastest setting of the twelfth session's H200 table);
+# SIM_SETTLE=False skips MJX settling (about 50 s of compilation per batch size)
+bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-vertices "${SIM_HULL:-8}" \
+  --iterations 4 ${SIM_SETTLE:+--mjx-settle "$SIM_SETTLE"} ${SIM_VARIANTS:+--mjx-variants $SIM_VARIANTS}
 bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # all costs jitted, then the NumPy-reference planner on the cheap-to-reference costs (mc's loop: ~7 s/iteration)
 bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
+# sp with the narrow weight set (in the tree at 0.73 MB each, so it travels beside the wheels)
+bench planner 40 _narrow --objects 3 --no-reference --rejections 0 --costs sp --sp narrow
 bench planner "${PLANNER_REF_S:-45}" _ref --objects 1 --costs step gq cu  # PLANNER_REF_S=0 skips it
 bench episodes "${EPISODES_S:-150}" "" --episodes "${EPISODES_N:-32}" --batch 16 --iterations 20 --grasps 500 \
   --places 3
