@@ -31,3 +31,5 @@ def test_committed_result_files_load_with_complete_episodes():
     assert len(sp_narrow) == 100  # docs/episodes.md, thirteenth session
     none = complete_records(read_records(RESULTS / "packing_test1_none_full.jsonl")[0])[0]
     assert len(none) == 100  # docs/episodes.md, thirteenth session
+    step = complete_records(read_records(RESULTS / "packing_test1_step_full.jsonl")[0])[0]
+    assert len(step) == 100  # docs/episodes.md, thirteenth session (CPU rerun)
