@@ -7,10 +7,20 @@ from gpp.evaluation.results import complete_records, config_key, read_records
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 
+# episodes each file holds, as docs/episodes.md states (session that completed it)
+EPISODES = {
+    "packing_test1_gq_full.jsonl": 100,  # eleventh
+    "packing_test1_cu_full.jsonl": 100,  # twelfth
+    "packing_test1_sp_full_narrow.jsonl": 100,  # thirteenth
+    "packing_test1_none_full.jsonl": 100,  # thirteenth
+    "packing_test1_step_full.jsonl": 100,  # thirteenth (CPU rerun)
+}
+
 
 def test_committed_result_files_load_with_complete_episodes():
     files = sorted(RESULTS.glob("*.jsonl"))
     assert files, f"no result files under {RESULTS}"
+    counts = {}
     for path in files:
         episodes, steps = complete_records(read_records(path)[0])
         assert episodes and steps, path.name
@@ -23,13 +33,5 @@ def test_committed_result_files_load_with_complete_episodes():
         if "sp_weights" in config:  # a non-default SP weight set is named too (gpp eval writes it unnamed)
             name += f"_{config['sp_weights']}"
         assert path.name == f"{name}.jsonl"
-    gq = complete_records(read_records(RESULTS / "packing_test1_gq_full.jsonl")[0])[0]
-    assert len(gq) == 100  # docs/episodes.md, eleventh session
-    cu = complete_records(read_records(RESULTS / "packing_test1_cu_full.jsonl")[0])[0]
-    assert len(cu) == 100  # docs/episodes.md, twelfth session
-    sp_narrow = complete_records(read_records(RESULTS / "packing_test1_sp_full_narrow.jsonl")[0])[0]
-    assert len(sp_narrow) == 100  # docs/episodes.md, thirteenth session
-    none = complete_records(read_records(RESULTS / "packing_test1_none_full.jsonl")[0])[0]
-    assert len(none) == 100  # docs/episodes.md, thirteenth session
-    step = complete_records(read_records(RESULTS / "packing_test1_step_full.jsonl")[0])[0]
-    assert len(step) == 100  # docs/episodes.md, thirteenth session (CPU rerun)
+        counts[path.name] = len(episodes)
+    assert {name: counts.get(name) for name in EPISODES} == EPISODES

@@ -14,6 +14,7 @@ from gpp.geometry.gripper import DEFAULT_GRIPPER
 from gpp.perception.success import (
     MIN_GRASP_POINTS,
     SuccessConfig,
+    default_sp_weights,
     distinct_rows,
     grasp_encoding,
     init_success,
@@ -146,8 +147,6 @@ def test_narrow_recipe_cuts_the_grasp_encoder_16x():
     probs = np.asarray(jax.jit(predict)(small, inputs))
     assert probs.shape == (4,) and np.all((probs >= 0) & (probs <= 1))
     assert small.config.min_points == MIN_GRASP_POINTS  # the grasp kind's gate is kept
-    from gpp.perception.success import default_sp_weights
-
     assert default_sp_weights("grasp", weights="narrow").parts[-2:] == ("sp_grasp", "narrow")
     with pytest.raises(GppError, match="valid SP weight sets: default, narrow"):
         default_sp_weights("grasp", weights="wide")
