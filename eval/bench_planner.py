@@ -59,6 +59,9 @@ class Args:
     """Compute dtype of the shipped SP networks: float32 or bfloat16 (float32 accumulation)."""
     early_stop: bool = True
     """Algorithm 1's early stop (off: every object runs all iterations, the worst case per object)."""
+    profile_object: int = -1
+    """Also profile one plan per cost of this object (index into the objects; -1: none) with cProfile, draws
+    on the main thread, and write the most expensive calls to <out>.profile.txt."""
 
 
 def main(args: Args) -> None:
@@ -68,11 +71,19 @@ def main(args: Args) -> None:
     from rich.table import Table
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
-    from gpp.planning.benchmark import benchmark_object, run_benchmark, sampler_rejections, sp_for_benchmark
+    from gpp.planning.benchmark import (
+        benchmark_object,
+        profile_plan,
+        run_benchmark,
+        sampler_rejections,
+        sp_for_benchmark,
+    )
     from gpp.planning.regrasp import PlannerConfig
 
     if args.quick:
         args = dataclasses.replace(args, objects=1, iterations=3, grasps=100, samples=8)
+    if args.profile_object >= args.objects:
+        raise SystemExit(f"error: --profile-object {args.profile_object} is not one of the {args.objects} objects")
     console = Console(width=220)
     sp = sp_for_benchmark(args.sp, args.sp_dtype) if "sp" in args.costs else None
     objects = [
@@ -168,6 +179,16 @@ def main(args: Args) -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1))
     console.print(f"-> {args.out}")
+    if args.profile_object >= 0:
+        obj = objects[args.profile_object]
+        with console.status("profiling"):
+            texts = [
+                profile_plan(obj, cost, config, args.samples, args.seed + args.profile_object, sp)
+                for cost in args.costs
+            ]
+        path = args.out.with_suffix(".profile.txt")
+        path.write_text(f"object {names[args.profile_object]} ({jax.default_backend()})\n" + "\n".join(texts))
+        console.print(f"-> {path}")
 
 
 def print_rejections(console, rows) -> None:

@@ -106,9 +106,15 @@ bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-
   --iterations 4 ${SIM_SETTLE:+--mjx-settle "$SIM_SETTLE"} ${SIM_VARIANTS:+--mjx-variants $SIM_VARIANTS}
 bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # all costs jitted, then the NumPy-reference planner on the cheap-to-reference costs (mc's loop: ~7 s/iteration)
-bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost
+# PLANNER_PROFILE=1: also a cProfile of each cost's plan of object 1 (the car), draws on the main thread
+# (-> bench_planner*_gpu.profile.txt), to see where the per-iteration time goes on the accelerator
+# shellcheck disable=SC2086
+bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost \
+  ${PLANNER_PROFILE:+--profile-object "$PLANNER_PROFILE"}
 # sp with the narrow weight set (in the tree at 0.73 MB each, so it travels beside the wheels)
-bench planner 40 _narrow --objects 3 --no-reference --rejections 0 --costs sp --sp narrow
+# shellcheck disable=SC2086
+bench planner 40 _narrow --objects 3 --no-reference --rejections 0 --costs sp --sp narrow \
+  ${PLANNER_PROFILE:+--profile-object "$PLANNER_PROFILE"}
 bench planner "${PLANNER_REF_S:-45}" _ref --objects 1 --costs step gq cu  # PLANNER_REF_S=0 skips it
 bench episodes "${EPISODES_S:-150}" "" --episodes "${EPISODES_N:-32}" --batch 16 --iterations 20 --grasps 500 \
   --places 3

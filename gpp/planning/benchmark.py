@@ -263,6 +263,36 @@ def run_benchmark(
     return rows
 
 
+def profile_plan(
+    obj: ObjectToPlan,
+    cost: str,
+    config: PlannerConfig,
+    mc_samples: int = 50,
+    seed: int = 0,
+    sp: SPModels | None = None,
+    top: int = 40,
+) -> str:
+    """cProfile of one plan of `obj` with `cost` (after a warm-up plan that compiles), the draws made on the
+    calling thread (`pipeline` off, so the profile sees the sampler too): the `top` calls by cumulative
+    time as text, headed by the plan's diagnostics. For finding where an accelerator's per-iteration time
+    goes (the host NumPy, the waits on the device, the search)."""
+    import cProfile
+    import io
+    import pstats
+
+    components = components_for(cost, False, mc_samples, False, sp)
+    config = dataclasses.replace(config, pipeline=False)
+    goal = canonical_goal()
+    plan_regrasp([obj], [(goal, 0.0, 0)], np.zeros((0, 3)), components, config, key=seed + 10_000)
+    profiler = cProfile.Profile()
+    profiler.enable()
+    plan = plan_regrasp([obj], [(goal, 0.0, 0)], np.zeros((0, 3)), components, config, key=seed)
+    profiler.disable()
+    text = io.StringIO()
+    pstats.Stats(profiler, stream=text).sort_stats("cumulative").print_stats(top)
+    return f"cost {cost}: {plan.diagnostics}\n{text.getvalue()}"
+
+
 def sampler_rejections(
     objects: list[ObjectToPlan], names: list[str], n_candidates: int = 8192, seed: int = 0
 ) -> list[dict[str, Any]]:

@@ -9,6 +9,7 @@ from gpp.errors import GppError
 from gpp.planning.benchmark import (
     benchmark_object,
     components_for,
+    profile_plan,
     run_benchmark,
     sp_for_benchmark,
 )
@@ -58,3 +59,11 @@ def test_sp_models_are_named_and_missing_weights_explained(tmp_path, monkeypatch
     for name in ("shipped", "narrow"):
         with pytest.raises(GppError, match="--sp standin"):
             sp_for_benchmark(name)
+
+
+def test_profile_names_the_sampler_and_the_search():
+    config = PlannerConfig(iterations=2, grasps_per_iteration=40, temporary_places_per_iteration=1)
+    text = profile_plan(benchmark_object("bottle", 1000, 0), "step", config, mc_samples=8, top=60)
+    assert text.startswith("cost step: PlanDiagnostics(")
+    # the draws ran on the profiled thread (pipeline off), so the sampler appears beside the planner
+    assert "plan_regrasp" in text and "sample_grasp_rounds" in text
