@@ -83,7 +83,7 @@ def main(args: Args) -> None:
     if args.quick:
         args = dataclasses.replace(args, objects=1, iterations=3, grasps=100, samples=8)
     if args.profile_object >= args.objects:
-        raise SystemExit(f"error: --profile-object {args.profile_object} is not one of the {args.objects} objects")
+        raise SystemExit(f"error: --profile-object {args.profile_object}: there are {args.objects} objects")
     console = Console(width=220)
     sp = sp_for_benchmark(args.sp, args.sp_dtype) if "sp" in args.costs else None
     objects = [
