@@ -59,6 +59,9 @@ class Args:
     """Compute dtype of the shipped SP networks: float32 or bfloat16 (float32 accumulation)."""
     early_stop: bool = True
     """Algorithm 1's early stop (off: every object runs all iterations, the worst case per object)."""
+    heuristic_repeats: int = 20
+    """Runs per case of the heuristic-table timing (A*'s relaxed heuristic with the early-exit masked
+    minimum beside the plain one, on planner-shaped graphs; 0: skip)."""
     profile_object: int = -1
     """Also profile one plan per cost of this object (index into the objects; -1: none) with cProfile, draws
     on the main thread, and write the most expensive calls to <out>.profile.txt."""
@@ -73,6 +76,7 @@ def main(args: Args) -> None:
     import gpp  # noqa: F401  (XLA flags before jax initialises)
     from gpp.planning.benchmark import (
         benchmark_object,
+        heuristic_timing,
         profile_plan,
         run_benchmark,
         sampler_rejections,
@@ -105,6 +109,11 @@ def main(args: Args) -> None:
         with console.status("counting the sampler's rejections"):
             rejections = sampler_rejections(objects, names, args.rejections, args.seed)
         print_rejections(console, rejections)
+    heuristic = []
+    if args.heuristic_repeats > 0:
+        with console.status("timing the heuristic tables"):
+            heuristic = heuristic_timing(args.heuristic_repeats, args.seed)
+        print_heuristic(console, heuristic)
     began = time.perf_counter()
     with console.status("planning") as status:
         rows = run_benchmark(
@@ -175,6 +184,7 @@ def main(args: Args) -> None:
         "wall_s": time.perf_counter() - began,
         "rows": rows,
         "sampler_rejections": rejections,
+        "heuristic_tables": heuristic,
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(record, indent=1))
@@ -189,6 +199,26 @@ def main(args: Args) -> None:
         path = args.out.with_suffix(".profile.txt")
         path.write_text(f"object {names[args.profile_object]} ({jax.default_backend()})\n" + "\n".join(texts))
         console.print(f"-> {path}")
+
+
+def print_heuristic(console, rows) -> None:
+    """A*'s relaxed heuristic table per planner-shaped graph: early-exit masked minimum vs the plain one."""
+    from rich.table import Table
+
+    table = Table(title="A* heuristic table (relaxed), median per table: early-exit vs plain masked minimum")
+    for column in ("grasps", "columns", "density", "early-exit [ms]", "plain [ms]", "ratio", "same"):
+        table.add_column(column, justify="right")
+    for row in rows:
+        table.add_row(
+            str(row["grasps"]),
+            str(row["columns"]),
+            f"{row['density']:.2f}",
+            f"{1e3 * row['fast_s']:.2f}",
+            f"{1e3 * row['reference_s']:.2f}",
+            f"{row['ratio']:.1f}x",
+            str(row["same"]),
+        )
+    console.print(table)
 
 
 def print_rejections(console, rows) -> None:

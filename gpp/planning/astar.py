@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import itertools
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from typing import Literal, NamedTuple
 
 import numpy as np
@@ -219,9 +219,15 @@ class HeuristicTable:
 
 
 def heuristic_table(
-    graph: RegraspGraph, kind: Heuristic = "relaxed", max_depth: int = MAX_DEPTH
+    graph: RegraspGraph,
+    kind: Heuristic = "relaxed",
+    max_depth: int = MAX_DEPTH,
+    minimum: Callable[[np.ndarray, np.ndarray, int], np.ndarray] | None = None,
 ) -> HeuristicTable:
     """Consistent, admissible heuristics for the regrasp search.
+
+    minimum: the relaxed pass's masked minimum (None: the early-exit `masked_min`; `masked_min_reference`
+    is the plain one, for benchmarks).
 
     "relaxed": the exact cost-to-go in an abstraction that forgets where a held object came from and which
         grasp placed it (so the no-immediate-undo rules and forbidden motion segments are dropped). Every real
@@ -259,6 +265,7 @@ def heuristic_table(
             else:
                 empty[depth] = rest
         return HeuristicTable(holding, empty)
+    minimum = masked_min if minimum is None else minimum
     # "relaxed": backward dynamic programming over depth layers. A move's cost is separable,
     # step + grasp_cost[g] + place_cost[c], so each layer is a masked minimum of a vector over the
     # feasible entries of every row (or column): found as the first feasible entry in the vector's sorted
@@ -275,7 +282,7 @@ def heuristic_table(
             arrive[goal_columns] = 0.0
             if depth + 2 <= max_depth:
                 # empty at c: pick g feasible at c, then holding g at depth + 1
-                best = graph.place_cost + _masked_min(graph.feasible, grasp_term + holding[depth + 1], axis=0)
+                best = graph.place_cost + minimum(graph.feasible, grasp_term + holding[depth + 1], axis=0)
                 arrive[non_goal] = best[non_goal]
             empty[depth] = arrive
         else:
@@ -283,23 +290,83 @@ def heuristic_table(
             target[goal_columns] = graph.goal_cost + 0.0
             if depth + 3 <= max_depth:
                 target[temporary] = empty[depth + 1][temporary]
-            holding[depth] = grasp_term + _masked_min(graph.feasible, graph.place_cost + target, axis=1)
+            holding[depth] = grasp_term + minimum(graph.feasible, graph.place_cost + target, axis=1)
     return HeuristicTable(holding, empty)
 
 
-def _masked_min(mask: np.ndarray, values: np.ndarray, axis: int) -> np.ndarray:
+def masked_min(mask: np.ndarray, values: np.ndarray, axis: int) -> np.ndarray:
     """min of `values` over the True entries of each row (axis=1: values (C,), -> (G,)) or each column
-    (axis=0: values (G,), -> (C,)) of the (G, C) bool `mask`; inf where none."""
-    order = np.argsort(values, kind="stable")
-    ordered = mask[:, order] if axis == 1 else mask[order]
-    if ordered.size == 0:
-        return np.full(mask.shape[1 - axis], np.inf)
-    first = ordered.argmax(axis=axis)
+    (axis=0: values (G,), -> (C,)) of the (G, C) bool `mask`; inf where none.
+
+    Both walk `values` in ascending order and stop once every row (column) has met a True entry, which in
+    the planner's optimistic graphs (most entries candidates, 10-90 % True) is after one or a few steps:
+    axis=1, on a mask at least `_WALK_DENSITY` True, walks the first `_FIRST_COLUMNS` columns one at a time
+    over the rows still open (then one gather of the rest; a sparser mask is gathered whole, sorted by
+    value, as before); axis=0 takes the `_FIRST_ROWS` smallest values first (a partition, not a sort) and
+    sorts the rest only for the columns they leave open. Same values as the minimum of
+    `np.where(mask, values, inf)` (tested); fourteenth session."""
+    n_rows, n_cols = mask.shape
     if axis == 1:
-        found = ordered[np.arange(mask.shape[0]), first]
-    else:
-        found = ordered[first, np.arange(mask.shape[1])]
-    return np.where(found, values[order][first], np.inf)
+        out = np.full(n_rows, np.inf)
+        rows = np.arange(n_rows)
+        order = np.argsort(values, kind="stable")
+        if np.count_nonzero(mask) < _WALK_DENSITY * mask.size:  # sparse: one gather of the whole mask
+            if mask.size == 0:
+                return out
+            ordered = mask[:, order]
+            hit = ordered.argmax(axis=1)
+            found = ordered[rows, hit]
+            return np.where(found, values[order][hit], np.inf)
+        for step, column in enumerate(order):
+            if not rows.size or values[column] == np.inf:
+                return out
+            if step == _FIRST_COLUMNS:  # a sparse mask: the rows still open by one gather of the rest
+                ordered = mask[np.ix_(rows, order[step:])]
+                hit = ordered.argmax(axis=1)
+                found = ordered[np.arange(rows.size), hit]
+                out[rows] = np.where(found, values[order[step:]][hit], np.inf)
+                return out
+            hit = mask[rows, column]
+            out[rows[hit]] = values[column]
+            rows = rows[~hit]
+        return out
+    out = np.full(n_cols, np.inf)
+    if n_rows == 0 or n_cols == 0:
+        return out
+    k = min(n_rows, _FIRST_ROWS)
+    first = np.argpartition(values, k - 1)[:k] if k < n_rows else np.arange(n_rows)
+    block = np.where(mask[first], values[first][:, None], np.inf).min(axis=0)  # (C,)
+    out[:] = block
+    open_columns = np.flatnonzero(block == np.inf)
+    if open_columns.size and k < n_rows:
+        # the columns left open that have a True entry at all (the planner's graphs hold the columns of
+        # later iterations' temporary places, still all False): sort every row by value (those of the first
+        # block cannot hit them) and take each column's first True row
+        sub = mask[:, open_columns]
+        live = sub.any(axis=0)
+        if not live.any():
+            return out
+        open_columns, sub = open_columns[live], sub[:, live]
+        order = np.argsort(values, kind="stable")
+        ordered = sub[order]
+        hit = ordered.argmax(axis=0)
+        found = ordered[hit, np.arange(open_columns.size)]
+        out[open_columns] = np.where(found, values[order][hit], np.inf)
+    return out
+
+
+def masked_min_reference(mask: np.ndarray, values: np.ndarray, axis: int) -> np.ndarray:
+    """`masked_min` the plain way: the minimum of `np.where(mask, values, inf)` along `axis`."""
+    mask = np.asarray(mask, dtype=bool)
+    if mask.shape[axis] == 0:
+        return np.full(mask.shape[1 - axis], np.inf)
+    spread = values[None, :] if axis == 1 else values[:, None]
+    return np.where(mask, spread, np.inf).min(axis=axis)
+
+
+_FIRST_ROWS = 64  # rows of the smallest values that `masked_min(axis=0)` tries before sorting
+_FIRST_COLUMNS = 4  # columns that `masked_min(axis=1)` walks one at a time before one gather of the rest
+_WALK_DENSITY = 0.5  # below this fraction of True entries `masked_min(axis=1)` gathers instead of walking
 
 
 # ------------------------------------------------------------------------------------------------ search

@@ -28,6 +28,7 @@ from gpp.costs.scoring import DEFAULT_COSTS, CostConfig
 from gpp.costs.sp import SPModels
 from gpp.errors import GppError, unknown_name
 from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
+from gpp.planning.astar import RegraspGraph, heuristic_table, masked_min_reference
 from gpp.planning.components import ComponentOptions, default_components
 from gpp.planning.regrasp import Components, ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
 from gpp.transforms import np_apply, np_pose
@@ -260,6 +261,63 @@ def run_benchmark(
                 for a, b in zip(jitted, ref, strict=True)
             )
         rows.append(row)
+    return rows
+
+
+def planner_like_graph(
+    rng: np.random.Generator, n_grasps: int, filled: int, density: float, n_temporary: int = 60
+) -> RegraspGraph:
+    """A regrasp graph shaped like the planner's optimistic graphs at the reference sizes: `n_temporary`
+    temporary columns of which only the first `filled` were sampled so far (the rest all False), one goal,
+    `density` True entries elsewhere, 5 % of the grasps feasible nowhere, grasp costs with ties."""
+    feasible = rng.random((n_grasps, 1 + n_temporary + 1)) < density
+    feasible[:, 1 + filled : 1 + n_temporary] = False
+    feasible[rng.random(n_grasps) < 0.05] = False
+    return RegraspGraph(
+        feasible=feasible,
+        grasp_cost=rng.choice([0.0, 0.5, 1.0, 2.0], n_grasps) + rng.uniform(0.0, 1e-3, n_grasps),
+        place_cost=rng.uniform(0.0, 1.0, 2 + n_temporary),
+        goal_cost=np.array([0.0]),
+        step_cost=1e-3,
+        n_temporary=n_temporary,
+    )
+
+
+# iterations 1, 10 and 19 of the car's mc+gq plan (500 grasps and 3 places per iteration; densities of the
+# optimistic graph measured in the fourteenth session), and the mug's sparser graphs
+HEURISTIC_CASES = ((500, 3, 0.08), (5000, 30, 0.47), (9500, 57, 0.90), (9000, 57, 0.14))
+
+
+def heuristic_timing(repeats: int = 20, seed: int = 0) -> list[dict[str, Any]]:
+    """A*'s relaxed heuristic table (`heuristic_table`) with the early-exit `masked_min` beside the same
+    table with the plain `masked_min_reference`, on `planner_like_graph`s of `HEURISTIC_CASES`: per case
+    the median seconds of each over `repeats` interleaved runs, the ratio, and whether the tables agree."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for n_grasps, filled, density in HEURISTIC_CASES:
+        graph = planner_like_graph(rng, n_grasps, filled, density)
+        fast_s, plain_s = [], []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            fast = heuristic_table(graph)
+            fast_s.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            plain = heuristic_table(graph, minimum=masked_min_reference)
+            plain_s.append(time.perf_counter() - start)
+        same = all(np.array_equal(fast.holding[d], plain.holding[d]) for d in fast.holding) and all(
+            np.array_equal(fast.empty[d], plain.empty[d]) for d in fast.empty
+        )
+        rows.append(
+            {
+                "grasps": n_grasps,
+                "columns": int(graph.feasible.shape[1]),
+                "density": float(graph.feasible.mean()),
+                "fast_s": float(np.median(fast_s)),
+                "reference_s": float(np.median(plain_s)),
+                "ratio": float(np.median(plain_s) / max(np.median(fast_s), 1e-12)),
+                "same": bool(same),
+            }
+        )
     return rows
 
 

@@ -16,10 +16,13 @@ from gpp.planning.astar import (
     first_plan,
     heuristic_table,
     is_goal_state,
+    masked_min,
+    masked_min_reference,
     plan_cost,
     plan_segments,
     successors,
 )
+from gpp.planning.benchmark import planner_like_graph
 
 N_GRAPHS = 300
 COST_TOLERANCE = 1e-9  # float64 sums of < 10 terms
@@ -279,3 +282,33 @@ def test_bad_graphs_are_rejected():
     with pytest.raises(GppError, match="heuristic"):
         graph = RegraspGraph(np.ones((1, 2), bool), np.zeros(1), np.zeros(2), np.zeros(1), 1.0, 0)
         heuristic_table(graph, "x")
+
+
+def test_masked_min_equals_the_plain_minimum():
+    rng = np.random.default_rng(11)
+    for trial in range(2000):
+        rows, cols = int(rng.integers(0, 300)), int(rng.integers(0, 70))
+        mask = rng.random((rows, cols)) < rng.choice([0.01, 0.1, 0.4, 0.6, 0.95])
+        if cols and trial % 3 == 0:
+            mask[:, rng.integers(0, cols, max(1, cols // 2))] = False  # columns with no True entry
+        if rows and trial % 5 == 0:
+            mask[rng.integers(0, rows, max(1, rows // 3))] = False  # rows with no True entry
+        for axis in (0, 1):
+            n = cols if axis == 1 else rows
+            values = rng.choice([0.0, 1.0, 2.5, np.inf], n) if trial % 2 else rng.normal(size=n)
+            np.testing.assert_array_equal(
+                masked_min(mask, values, axis), masked_min_reference(mask, values, axis)
+            )
+
+
+def test_relaxed_heuristic_is_the_same_with_the_plain_minimum_on_planner_sized_graphs():
+    rng = np.random.default_rng(12)
+    for n_grasps, filled, density in ((500, 3, 0.08), (2000, 12, 0.3), (3000, 30, 0.6), (4500, 57, 0.9)):
+        graph = planner_like_graph(rng, n_grasps, filled, density)
+        fast = heuristic_table(graph, "relaxed")
+        plain = heuristic_table(graph, "relaxed", minimum=masked_min_reference)
+        for depth in fast.holding:
+            np.testing.assert_array_equal(fast.holding[depth], plain.holding[depth])
+        for depth in fast.empty:
+            np.testing.assert_array_equal(fast.empty[depth], plain.empty[depth])
+        assert np.isfinite(fast.empty[0][0])  # the start column reaches the goal: the tables are not all inf
