@@ -109,11 +109,11 @@ bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # PLANNER_PROFILE=1: also a cProfile of each cost's plan of object 1 (the car), draws on the main thread
 # (-> bench_planner*_gpu.profile.txt), to see where the per-iteration time goes on the accelerator
 # shellcheck disable=SC2086
-bench planner 70 "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost \
+bench planner "${PLANNER_S:-70}" "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost \
   ${PLANNER_PROFILE:+--profile-object "$PLANNER_PROFILE"}
 # sp with the narrow weight set (in the tree at 0.73 MB each, so it travels beside the wheels)
 # shellcheck disable=SC2086
-bench planner 40 _narrow --objects 3 --no-reference --rejections 0 --costs sp --sp narrow \
+bench planner "${PLANNER_NARROW_S:-40}" _narrow --objects 3 --no-reference --rejections 0 --costs sp --sp narrow \
   ${PLANNER_PROFILE:+--profile-object "$PLANNER_PROFILE"}
 bench planner "${PLANNER_REF_S:-45}" _ref --objects 1 --costs step gq cu  # PLANNER_REF_S=0 skips it
 bench episodes "${EPISODES_S:-150}" "" --episodes "${EPISODES_N:-32}" --batch 16 --iterations 20 --grasps 500 \
