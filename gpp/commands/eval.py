@@ -101,7 +101,7 @@ def _label(config, many_costs: bool, many_modes: bool) -> str:
 
 def run(args: Args) -> int:
     from gpp.evaluation.episodes import EpisodeConfig, RunOptions, load_perception, load_sp, run_episodes
-    from gpp.evaluation.metrics import compare, metric_samples, summarize
+    from gpp.evaluation.metrics import compare, metric_samples, plan_outcomes, summarize
     from gpp.evaluation.report import summary_markdown, write_report
     from gpp.evaluation.results import ResultsLog
     from gpp.sim.physics import resolve_backend
@@ -140,7 +140,7 @@ def run(args: Args) -> int:
     many_costs = len({c.cost for c in configs}) > 1
     many_modes = len({c.perception for c in configs}) > 1
     out = Path(args.out)
-    samples, summaries, labels = {}, {}, {}
+    samples, summaries, labels, outcomes = {}, {}, {}, {}
     for config in configs:
         split = "objects" if config.objects_dir is not None else config.split
         name = f"{config.task}_{split}_{config.cost}_{config.perception}".replace("+", "-")
@@ -186,12 +186,15 @@ def run(args: Args) -> int:
         labels[label] = config
         samples[label] = metric_samples(episodes, steps)
         summaries[label] = summarize(samples[label])
+        outcomes[label] = plan_outcomes(steps)
     baselines = [k for k, c in labels.items() if c.cost in ("none", "step", "gq")]
     treatments = [k for k, c in labels.items() if c.cost in ("mc", "mc+gq", "cu", "sp")]
     pairs = [(t, b) for t in treatments for b in baselines if labels[t].perception == labels[b].perception]
     comparisons = compare(samples, pairs)
     title = f"{args.task}, {args.objects or args.split}, {args.episodes} episodes, seed {args.seed}"
-    files = write_report(out, summaries, name="summary", title=title, comparisons=comparisons)
+    files = write_report(
+        out, summaries, name="summary", title=title, comparisons=comparisons, outcomes=outcomes
+    )
     print(summary_markdown(summaries))
     print("wrote " + ", ".join(str(p) for p in files.values()))
     return 0

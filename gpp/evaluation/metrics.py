@@ -127,6 +127,27 @@ def metric_samples(
     return {name: np.asarray(samples[name], dtype=np.float64) for name in METRICS}
 
 
+EXECUTED = "executed"
+NOT_EXECUTED = "not executed (no grasp failure)"
+
+
+def plan_outcomes(steps: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Why the plans found did not execute: the fraction of the plans found (steps with `plan_found`) per
+    outcome, most frequent first. "executed" for a place executed; a grasp failure by its reason without
+    the grasp's position in the plan ("grasp 2: hand collision" -> "hand collision"); NOT_EXECUTED for a
+    plan that failed without a grasp failure (e.g. a place that did not hold). Empty without plans."""
+    found = [s for s in steps if s.get("plan_found")]
+    counts: dict[str, int] = {}
+    for step in found:
+        failure = step.get("failure")
+        if failure:
+            outcome = str(failure).split(": ", 1)[-1]
+        else:
+            outcome = EXECUTED if step.get("place_executed") else NOT_EXECUTED
+        counts[outcome] = counts.get(outcome, 0) + 1
+    return {k: v / len(found) for k, v in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0]))}
+
+
 def summarize(samples: Mapping[str, np.ndarray]) -> dict[str, Estimate]:
     """Estimate of every metric sample."""
     return {name: estimate(values) for name, values in samples.items()}

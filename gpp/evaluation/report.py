@@ -11,7 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gpp.evaluation.metrics import METRICS, Comparison, Estimate, compare, metric_samples, summarize
+from gpp.evaluation.metrics import (
+    METRICS,
+    Comparison,
+    Estimate,
+    compare,
+    metric_samples,
+    plan_outcomes,
+    summarize,
+)
 from gpp.evaluation.paper_tables import EXPERIMENTS, Column, Experiment, PaperTable
 from gpp.evaluation.results import load_results, matching
 
@@ -101,6 +109,16 @@ def tests_markdown(comparisons: Sequence[Comparison]) -> str:
             [f"{c.treatment} > {c.baseline}", _metric_label(c.metric), p, "yes" if c.significant else "no"]
         )
     return _markdown_table(["test (one-sided, unpaired)", "metric", "p", "p <= 0.05"], rows)
+
+
+def outcomes_markdown(outcomes: Mapping[str, Mapping[str, float]]) -> str:
+    """Per configuration (columns) the fraction of its plans found per outcome (rows, `plan_outcomes`)."""
+    labels = [label for label, o in outcomes.items() if o]
+    names: list[str] = []
+    for label in labels:
+        names += [name for name in outcomes[label] if name not in names]
+    rows = [[name] + [f"{outcomes[label].get(name, 0.0):.3f}" for label in labels] for name in names]
+    return _markdown_table(["outcome of the plans found", *labels], rows)
 
 
 def write_csv(path: str | Path, summaries: Summaries, paper: PaperTable | None = None) -> Path:
@@ -194,10 +212,13 @@ def write_report(
     comparisons: Sequence[Comparison] = (),
     notes: Sequence[str] = (),
     episodes: Mapping[str, int] | None = None,
+    outcomes: Mapping[str, Mapping[str, float]] | None = None,
 ) -> dict[str, Path]:
-    """Write `<name>.md` (summary, ours vs paper, t-tests), `<name>.csv` and `<name>.png` under out_dir.
+    """Write `<name>.md` (summary, ours vs paper, why plans failed, t-tests), `<name>.csv` and `<name>.png`
+    under out_dir.
 
-    episodes: optional episode count per configuration label, shown as the tables' first row."""
+    episodes: optional episode count per configuration label, shown as the tables' first row.
+    outcomes: optional `plan_outcomes` per configuration label (a table of why the plans found failed)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     parts = [f"# {title or name}", ""]
@@ -206,6 +227,9 @@ def write_report(
     if paper is not None:
         parts += [f"## Ours vs paper ({paper.source}; paper: {paper.episodes} episodes)", ""]
         parts += [comparison_markdown(summaries, paper), ""]
+    if outcomes and any(outcomes.values()):
+        parts += ["## Why the plans found did not execute (fraction of the plans found)", ""]
+        parts += [outcomes_markdown(outcomes), ""]
     if comparisons:
         parts += [
             "## Significance (one-sided, equal-variance, unpaired t-test)",
@@ -246,6 +270,7 @@ def write_experiment_report(
 ) -> dict[str, Path]:
     """Write `<table id>.md/.csv/.png/.json` (ours beside the paper, t-tests) for one experiment."""
     summaries, comparisons, counts = experiment_summaries(experiment, episodes, steps)
+    outcomes = {c.label: plan_outcomes(matching(steps, c.selector())) for c in experiment.columns}
     table = experiment.table
     notes = [
         "Columns: "
@@ -264,6 +289,7 @@ def write_experiment_report(
         comparisons=comparisons,
         notes=notes,
         episodes=counts,
+        outcomes=outcomes,
     )
     data = {
         "table": table.id,
@@ -272,6 +298,7 @@ def write_experiment_report(
         "ours": {label: {m: e.to_dict() for m, e in s.items()} for label, s in summaries.items()},
         "paper": {m: dict(zip(table.columns, values, strict=True)) for m, values in table.rows.items()},
         "tests": [c.to_dict() for c in comparisons],
+        "plan_outcomes": outcomes,
     }
     paths["json"] = Path(out_dir) / f"{table.id}.json"
     paths["json"].write_text(json.dumps(data, indent=1), encoding="utf-8")

@@ -34,6 +34,9 @@ def write_fake_episodes(
                 grasp_antipodal=[ok],
                 temp_place_stable_geometric=temp,
                 temp_place_stable_physics=temp,
+                failure=None
+                if ok
+                else ("grasp 1: hand collision" if episode % 2 else "grasp 2: not antipodal"),
             )
             log.append_step(record, attempt)
             placed += ok

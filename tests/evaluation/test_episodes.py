@@ -205,6 +205,9 @@ def test_cli_runs_a_tiny_configuration_and_writes_the_report(tmp_path, capsys):
     assert "Place execution success" in text or "Regrasp plan found" in text
     for name in ("summary.md", "summary.csv", "summary.png"):
         assert (out / name).is_file()
+    found = [s for s in ResultsLog(next((out / "results").glob("*.jsonl"))).steps() if s["plan_found"]]
+    assert found  # seed 5 finds a plan, and the report says how it ended
+    assert "Why the plans found did not execute" in (out / "summary.md").read_text()
     (results,) = (out / "results").glob("*.jsonl")
     assert results.name == "canonical_test1_step_gt.jsonl"
     assert len(ResultsLog(results).episodes()) == 1

@@ -7,10 +7,13 @@ import pytest
 from scipy import stats
 
 from gpp.evaluation.metrics import (
+    EXECUTED,
     METRICS,
+    NOT_EXECUTED,
     compare,
     estimate,
     metric_samples,
+    plan_outcomes,
     summarize,
     ttest_greater,
     ttest_greater_by_hand,
@@ -108,3 +111,17 @@ def test_compare_pairs() -> None:
     assert not worse.significant and worse.to_dict()["significant"] is False
     with pytest.raises(KeyError, match="MC"):
         compare({"SP": good}, [("MC", "SP")], ["place_execution_success"])
+
+
+def test_plan_outcomes_count_each_found_plan_once():
+    steps = [
+        {"plan_found": True, "place_executed": True, "failure": None},
+        {"plan_found": True, "place_executed": False, "failure": "grasp 1: hand collision"},
+        {"plan_found": True, "place_executed": False, "failure": "grasp 2: hand collision"},
+        {"plan_found": True, "place_executed": False, "failure": None},
+        {"plan_found": False, "place_executed": False, "failure": None},  # no plan: not an outcome
+    ]
+    outcomes = plan_outcomes(steps)
+    assert list(outcomes) == ["hand collision", EXECUTED, NOT_EXECUTED]  # most frequent first, then by name
+    assert outcomes == {"hand collision": 0.5, NOT_EXECUTED: 0.25, EXECUTED: 0.25}
+    assert plan_outcomes([{"plan_found": False}]) == {}

@@ -103,6 +103,13 @@ def test_reproduce_from_results(tmp_path: Path, capsys) -> None:
     assert "SP (ours)" in capsys.readouterr().out
     for suffix in ("md", "csv", "png"):
         assert (tmp_path / "tables" / f"canonical_costs_test1.{suffix}").exists()
+    # why the plans failed: every found plan is counted once, the plan's grasp position dropped
+    outcomes = data["plan_outcomes"]["SP"]
+    assert set(outcomes) <= {"executed", "hand collision", "not antipodal"}
+    assert sum(outcomes.values()) == pytest.approx(1.0)
+    assert outcomes["executed"] == pytest.approx(data["ours"]["SP"]["place_execution_success"]["mean"])
+    markdown = (tmp_path / "tables" / "canonical_costs_test1.md").read_text()
+    assert "Why the plans found did not execute" in markdown and "| hand collision |" in markdown
 
 
 def test_reproduce_without_runner_says_so(tmp_path: Path, capsys, monkeypatch) -> None:
