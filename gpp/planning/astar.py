@@ -269,7 +269,7 @@ def heuristic_table(
     # "relaxed": backward dynamic programming over depth layers. A move's cost is separable,
     # step + grasp_cost[g] + place_cost[c], so each layer is a masked minimum of a vector over the
     # feasible entries of every row (or column): found as the first feasible entry in the vector's sorted
-    # order (one boolean gather and argmax over G x C per layer, ~3x faster than adding G x C matrices).
+    # order, which `masked_min` reaches after a few rows or columns on the planner's graphs.
     inf = np.inf
     grasp_term = graph.step_cost + graph.grasp_cost  # (G,)
     temporary = np.zeros(n_columns, dtype=bool)
