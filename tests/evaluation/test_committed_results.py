@@ -14,8 +14,8 @@ EPISODES = {
     "packing_test1_sp_full_narrow.jsonl": 100,  # thirteenth
     "packing_test1_none_full.jsonl": 100,  # thirteenth
     "packing_test1_step_full.jsonl": 100,  # thirteenth (CPU rerun)
-    "packing_test1_mc-gq_full.jsonl": 74,  # fourteenth (CPU rerun)
-    "packing_test1_mc_full.jsonl": 72,  # fourteenth (CPU rerun)
+    "packing_test1_mc-gq_full.jsonl": 100,  # fourteenth (CPU rerun)
+    "packing_test1_mc_full.jsonl": 100,  # fourteenth (CPU rerun)
 }
 
 
