@@ -248,29 +248,31 @@ def write_report(
 
 def experiment_summaries(
     experiment: Experiment, episodes: Sequence[Mapping], steps: Sequence[Mapping]
-) -> tuple[dict[str, dict[str, Estimate]], list[Comparison], dict[str, int]]:
+) -> tuple[dict[str, dict[str, Estimate]], list[Comparison], dict[str, int], dict[str, dict[str, float]]]:
     """Our numbers for a paper table from results records: per column label, the summary of the records whose
     config matches the column (task, split, cost, perception; other fields such as the seed are pooled), the
-    experiment's t-tests (only between columns that have results), and the episode count per column."""
+    experiment's t-tests (only between columns that have results), the episode count per column, and the
+    `plan_outcomes` per column."""
     summaries: dict[str, dict[str, Estimate]] = {}
     samples = {}
     counts = {}
+    outcomes = {}
     for column in experiment.columns:
         column_episodes = matching(episodes, column.selector())
         column_steps = matching(steps, column.selector())
         counts[column.label] = len(column_episodes)
         samples[column.label] = metric_samples(column_episodes, column_steps)
         summaries[column.label] = summarize(samples[column.label])
+        outcomes[column.label] = plan_outcomes(column_steps)
     pairs = [(t, b) for t, b in experiment.pairs if counts[t] > 0 and counts[b] > 0]
-    return summaries, compare(samples, pairs, experiment.tested_metrics), counts
+    return summaries, compare(samples, pairs, experiment.tested_metrics), counts, outcomes
 
 
 def write_experiment_report(
     out_dir: str | Path, experiment: Experiment, episodes: Sequence[Mapping], steps: Sequence[Mapping]
 ) -> dict[str, Path]:
     """Write `<table id>.md/.csv/.png/.json` (ours beside the paper, t-tests) for one experiment."""
-    summaries, comparisons, counts = experiment_summaries(experiment, episodes, steps)
-    outcomes = {c.label: plan_outcomes(matching(steps, c.selector())) for c in experiment.columns}
+    summaries, comparisons, counts, outcomes = experiment_summaries(experiment, episodes, steps)
     table = experiment.table
     notes = [
         "Columns: "

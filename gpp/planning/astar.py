@@ -310,9 +310,7 @@ def masked_min(mask: np.ndarray, values: np.ndarray, axis: int) -> np.ndarray:
         out = np.full(n_rows, np.inf)
         rows = np.arange(n_rows)
         order = np.argsort(values, kind="stable")
-        if np.count_nonzero(mask) < _WALK_DENSITY * mask.size:  # sparse: one gather of the whole mask
-            if mask.size == 0:
-                return out
+        if np.count_nonzero(mask) < _WALK_DENSITY * mask.size:  # sparse (never empty): one whole gather
             ordered = mask[:, order]
             hit = ordered.argmax(axis=1)
             found = ordered[rows, hit]
