@@ -332,8 +332,8 @@ def profile_plan(
 ) -> str:
     """cProfile of one plan of `obj` with `cost` (after a warm-up plan that compiles), the draws made on the
     calling thread (`pipeline` off, so the profile sees the sampler too): the `top` calls by cumulative
-    time as text, headed by the plan's diagnostics. For finding where an accelerator's per-iteration time
-    goes (the host NumPy, the waits on the device, the search)."""
+    time, then the `top // 2` by own time, as text, headed by the plan's diagnostics. For finding where an
+    accelerator's per-iteration time goes (the host NumPy, the waits on the device, the search)."""
     import cProfile
     import io
     import pstats
@@ -347,7 +347,10 @@ def profile_plan(
     plan = plan_regrasp([obj], [(goal, 0.0, 0)], np.zeros((0, 3)), components, config, key=seed)
     profiler.disable()
     text = io.StringIO()
-    pstats.Stats(profiler, stream=text).sort_stats("cumulative").print_stats(top)
+    stats = pstats.Stats(profiler, stream=text)
+    stats.sort_stats("cumulative").print_stats(top)
+    # and by own time: what the host itself spends (NumPy, Python), apart from the calls it waits in
+    stats.sort_stats("tottime").print_stats(top // 2)
     return f"cost {cost}: {plan.diagnostics}\n{text.getvalue()}"
 
 
