@@ -213,6 +213,48 @@ def sampler_pairs(
     return pairs
 
 
+class PairFrames(NamedTuple):
+    """The hand frames of point pairs before their roll and offset (`pair_frames`), (P, 3) float64 each:
+    the pair's midpoint, its closing axis y (first point to second) and the unrolled x0, z0 axes."""
+
+    mid: np.ndarray
+    y: np.ndarray
+    x0: np.ndarray
+    z0: np.ndarray
+
+
+def pair_frames(points: np.ndarray, pairs: np.ndarray) -> PairFrames:
+    """Host: (P, 2) pairs -> their `PairFrames`. The per-pair half of `hand_poses_from_pairs`: a sampler
+    that draws many hands on the same pairs computes it once per cloud (ours, for speed; elementwise maths,
+    so gathering rows of it gives the very numbers computing it per hand gives)."""
+    pairs = np.asarray(pairs, np.int64).reshape(-1, 2)
+    a, b = points[pairs[:, 0]].astype(np.float64), points[pairs[:, 1]].astype(np.float64)
+    y = b - a
+    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    helper = np.where(np.abs(y[:, 2:3]) < 0.9, np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]]))
+    z0 = helper - np.sum(helper * y, axis=1, keepdims=True) * y
+    z0 /= np.linalg.norm(z0, axis=1, keepdims=True)
+    return PairFrames(0.5 * (a + b), y, np.cross(y, z0), z0)
+
+
+def hands_from_frames(
+    frames: PairFrames, index: np.ndarray, angles: np.ndarray, offsets: np.ndarray
+) -> np.ndarray:
+    """Host: the (B,) pairs `index` of `frames`, (B,) angles [rad] about y, (B,) offsets [m] along z ->
+    (B, 4, 4) world_from_hand (see `hand_poses_from_pairs`)."""
+    y, x0, z0 = frames.y[index], frames.x0[index], frames.z0[index]
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    # rotating about y by angle t: x -> c x - s z, z -> s x + c z
+    z = s * x0 + c * z0
+    poses = np.zeros((len(index), 4, 4))
+    poses[:, :3, 0] = c * x0 - s * z0
+    poses[:, :3, 1] = y
+    poses[:, :3, 2] = z
+    poses[:, :3, 3] = frames.mid[index] + offsets[:, None] * z
+    poses[:, 3, 3] = 1.0
+    return poses
+
+
 def hand_poses_from_pairs(
     points: np.ndarray, pairs: np.ndarray, angles: np.ndarray, offsets: np.ndarray
 ) -> np.ndarray:
@@ -221,32 +263,27 @@ def hand_poses_from_pairs(
     y runs from the pair's first point to its second (first point on the left finger), the origin is
     the midpoint moved by `offset` along the rotated z axis.
     """
-    a, b = points[pairs[:, 0]].astype(np.float64), points[pairs[:, 1]].astype(np.float64)
-    y = b - a
-    y /= np.linalg.norm(y, axis=1, keepdims=True)
-    helper = np.where(np.abs(y[:, 2:3]) < 0.9, np.array([[0.0, 0.0, 1.0]]), np.array([[1.0, 0.0, 0.0]]))
-    z0 = helper - np.sum(helper * y, axis=1, keepdims=True) * y
-    z0 /= np.linalg.norm(z0, axis=1, keepdims=True)
-    x0 = np.cross(y, z0)
-    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
-    # rotating about y by angle t: x -> c x - s z, z -> s x + c z
-    x = c * x0 - s * z0
-    z = s * x0 + c * z0
-    poses = np.zeros((len(pairs), 4, 4))
-    poses[:, :3, 0], poses[:, :3, 1], poses[:, :3, 2] = x, y, z
-    poses[:, :3, 3] = 0.5 * (a + b) + offsets[:, None] * z
-    poses[:, 3, 3] = 1.0
-    return poses
+    return hands_from_frames(pair_frames(points, pairs), np.arange(len(pairs)), angles, offsets)
 
 
 def draw_hands(
-    points: np.ndarray, pairs: np.ndarray, batch: int, rng: np.random.Generator, half_depth: float
+    points: np.ndarray,
+    pairs: np.ndarray,
+    batch: int,
+    rng: np.random.Generator,
+    half_depth: float,
+    frames: PairFrames | None = None,
 ) -> np.ndarray:
     """The sampler's random hands: (batch, 4, 4) poses on pairs drawn uniformly from `pairs` (P, 2), each
-    rolled U(0, 2 pi) about its closing axis and offset U(-half_depth, half_depth) [m] along its z axis."""
-    chosen = pairs[rng.integers(0, len(pairs), batch)]
+    rolled U(0, 2 pi) about its closing axis and offset U(-half_depth, half_depth) [m] along its z axis.
+    frames: `pair_frames(points, pairs)` if the caller keeps them (the same poses, without recomputing
+    each drawn pair's frame)."""
+    index = rng.integers(0, len(pairs), batch)
     angles = rng.uniform(0.0, 2.0 * np.pi, batch)
-    return hand_poses_from_pairs(points, chosen, angles, rng.uniform(-half_depth, half_depth, batch))
+    offsets = rng.uniform(-half_depth, half_depth, batch)
+    if frames is None:
+        return hand_poses_from_pairs(points, pairs[index], angles, offsets)
+    return hands_from_frames(frames, index, angles, offsets)
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
@@ -340,6 +377,7 @@ def sample_in_rounds(
     check: Callable[[np.ndarray, int], tuple[np.ndarray, np.ndarray | None]],
     acceptance: float | None = None,
     max_candidates: int | None = None,
+    frames: PairFrames | None = None,
 ) -> SampledRounds:
     """The sampler's rounds: draw hands on random `pairs` (a random roll about the closing axis and depth
     each) and keep, in candidate order, those that `check(poses (B, 4, 4), needed) -> (ok (B,) bool,
@@ -352,7 +390,8 @@ def sample_in_rounds(
     cloud, else `config.initial_acceptance`); the measurement counts candidates only up to the last one
     kept in a round that was filled, so it does not depend on how far a check looked beyond that.
     The random draws depend only on rng, pairs, n, `acceptance` and the check's answers up to there, so
-    samplers with different checks that agree draw the same hands.
+    samplers with different checks that agree draw the same hands. frames: `pair_frames(points, pairs)`,
+    kept by a caller that samples the same pairs again (same hands, less host work per round).
     """
     half_depth = config.antipodal.half_extents[2]
     budget = config.max_rounds * config.max_batch if max_candidates is None else max(64, int(max_candidates))
@@ -366,7 +405,7 @@ def sample_in_rounds(
         rate = passed / looked if looked else prior
         batch = int(np.clip(np.ceil(1.3 * missing / max(rate, 1e-3)), 64, config.max_batch))
         batch = min(batch, budget - drawn)
-        poses = draw_hands(points, pairs, batch, rng, half_depth)
+        poses = draw_hands(points, pairs, batch, rng, half_depth, frames)
         ok, data = check(poses, missing)
         keep = np.flatnonzero(np.asarray(ok, bool))[:missing]
         drawn += batch

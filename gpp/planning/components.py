@@ -25,8 +25,10 @@ from gpp.geometry.collision import hand_collides
 from gpp.geometry.grasps import (
     DEFAULT_GRASP_SAMPLER,
     GraspSamplerConfig,
+    PairFrames,
     SampledRounds,
     antipodal_ok,
+    pair_frames,
     sample_in_rounds,
     sampler_pairs,
 )
@@ -151,7 +153,7 @@ def check_grasp_poses(
 class PreparedCloud(NamedTuple):
     """A cloud as the planner's grasp sampler uses it, built once per object (`prepare_cloud`): the points
     and normals (N, 3) float32, their padded copies and mask, the padded 5 mm collision voxels and mask,
-    and the sampler's point pairs (P, 2)."""
+    the sampler's point pairs (P, 2) and their hand frames (`pair_frames`)."""
 
     points: np.ndarray
     normals: np.ndarray
@@ -161,6 +163,7 @@ class PreparedCloud(NamedTuple):
     padded_voxels: np.ndarray
     voxel_mask: np.ndarray
     pairs: np.ndarray
+    frames: PairFrames
 
 
 def prepare_cloud(
@@ -178,8 +181,17 @@ def prepare_cloud(
     padded_voxels, voxel_mask = pad_cloud(voxels, _bucket(len(voxels)))
     if pairs is None:
         pairs = sampler_pairs(points, normals, rng, config, voxels=voxels)
+    pairs = np.asarray(pairs)
     return PreparedCloud(
-        points, normals, padded_points, padded_normals, mask, padded_voxels, voxel_mask, np.asarray(pairs)
+        points,
+        normals,
+        padded_points,
+        padded_normals,
+        mask,
+        padded_voxels,
+        voxel_mask,
+        pairs,
+        pair_frames(points, pairs),
     )
 
 
@@ -223,6 +235,7 @@ def sample_grasp_rounds(
         ),
         acceptance=acceptance,
         max_candidates=max_candidates,
+        frames=prepared.frames,
     )
 
 

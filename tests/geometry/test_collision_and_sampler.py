@@ -10,7 +10,9 @@ from gpp.geometry.grasps import (
     GraspSamplerConfig,
     antipodal_pairs,
     blocked_pairs,
+    draw_hands,
     hand_poses_from_pairs,
+    pair_frames,
     sample_grasps,
     sample_in_rounds,
     sampler_pairs,
@@ -223,3 +225,18 @@ def test_antipodal_pairs_match_the_direct_test_on_noisy_clouds_with_duplicates()
     want = np.argwhere((length > 0) & (length < 0.085) & (cos_i >= cos_theta) & (cos_j >= cos_theta))
     assert len(want) > 50
     assert np.array_equal(got, want)
+
+
+def test_draw_hands_on_kept_pair_frames_gives_the_very_same_poses(box):
+    points, normals = box
+    pairs = antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085)
+    frames = pair_frames(points, pairs)
+    plain = draw_hands(points, pairs, 700, np.random.default_rng(3), 0.0375)
+    kept = draw_hands(points, pairs, 700, np.random.default_rng(3), 0.0375, frames)
+    assert len(pairs) > 10 and np.array_equal(plain, kept)  # bit for bit: the planner's plans do not move
+    # the hands are rigid frames with y along their pair, centred within the offset of its midpoint
+    rotations = kept[:, :3, :3]
+    assert np.allclose(rotations @ rotations.transpose(0, 2, 1), np.eye(3), atol=1e-9)
+    assert np.allclose(np.linalg.det(rotations), 1.0)
+    empty = pair_frames(points, np.zeros((0, 2), np.int64))
+    assert empty.mid.shape == empty.y.shape == (0, 3)
