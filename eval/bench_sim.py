@@ -60,7 +60,8 @@ class Args:
     every pair colliding (box walls included); env-steps/s only."""
     mjx_variants: tuple[str, ...] = ()
     """MJX settings to sweep at each batch after the main rows, each "v=16,i=4,l=6,p=-1,c=-1" (hull
-    vertices, solver iterations, line-search iterations, max_geom_pairs, max_contact_points; omitted keys
+    vertices, solver iterations, line-search iterations, max_geom_pairs, max_contact_points; the main
+    contact cap is auto, `gpp.sim.world.auto_contact_cap`, and c=-1 keeps every contact slot; omitted keys
     keep the main settings): MJX env-steps/s only, with the final object positions' distance from the main
     settings' after the same steps from the same drop states, so a faster setting that changes the physics
     shows it."""

@@ -208,7 +208,9 @@ class WorldConfig:
     # Fixtures collide only if their footprint overlaps this (x_min, x_max, y_min, y_max) [m] region
     # (None: all). Settling over the workspace never touches the packing box, and MJX pays for every pair.
     fixture_region: tuple[float, float, float, float] | None = None
-    max_contact_points: int = -1  # MJX: keep at most this many contacts per step (-1: all)
+    # MJX: keep at most this many contacts per step, the most penetrating ones (MJX's top-k on distance);
+    # -1: all; 0: auto (`auto_contact_cap`: CONTACTS_PER_OBJECT per object in a world of objects on the table)
+    max_contact_points: int = 0
     max_geom_pairs: int = -1  # MJX: collide at most this many pairs per function group (-1: all)
 
     def __post_init__(self) -> None:
@@ -218,6 +220,11 @@ class WorldConfig:
             raise GppError("timestep must be positive")
         if self.collision_shape not in COLLISION_SHAPES:
             raise unknown_name("collision shape", self.collision_shape, COLLISION_SHAPES)
+        if self.max_contact_points < -1 or self.max_geom_pairs < -1:
+            raise GppError(
+                "max_contact_points and max_geom_pairs must be -1 (all), 0 (max_contact_points: auto) or "
+                f"positive, got {self.max_contact_points} and {self.max_geom_pairs}"
+            )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -374,6 +381,26 @@ def _fixture_geom(fixture: Fixture, config: WorldConfig) -> str:
     )
 
 
+# MJX's contact budget per free object for `WorldConfig.max_contact_points = 0`. MJX computes every pair's
+# contact slots each step (4 per hull pair and per hull on the table: 84 for the 6-object packing scene) and
+# the solver carries them all; C MuJoCo only the touching ones. Measured (fifteenth session, packing scene,
+# 8-vertex hulls, from the drop to rest): at most 28 penetrating contacts in MJX (16 scenes x 600 steps) and
+# 25 in C MuJoCo (64 x 1000), i.e. under 5 per object, so 6 per object keeps every touching contact there
+# while the solver carries 36 instead of 84 (1.28x on the 2-core CPU; eval/bench_sim.py `c=` variants).
+CONTACTS_PER_OBJECT = 6
+
+
+def auto_contact_cap(
+    n_objects: int, fixtures: Sequence[Fixture], config: WorldConfig, extra_geoms: bool = False
+) -> int:
+    """The MJX contact cap of `max_contact_points = 0`: CONTACTS_PER_OBJECT x n_objects for a world of
+    objects on the table; -1 (no cap) when a fixture collides or extra bodies (a robot) are added, whose
+    contact counts were not measured. C MuJoCo ignores the cap (it has no fixed contact slots)."""
+    if extra_geoms or any(_fixture_collides(f, config.fixture_region) for f in fixtures):
+        return -1
+    return CONTACTS_PER_OBJECT * max(int(n_objects), 1)
+
+
 def world_xml(
     objects: Sequence[ObjectModel],
     fixtures: Sequence[Fixture] = (),
@@ -388,8 +415,11 @@ def world_xml(
         assets.append(asset)
         bodies.append(body)
     numeric = ""
-    if config.max_contact_points > 0:
-        numeric += f'<numeric name="max_contact_points" data="{config.max_contact_points}"/>'
+    cap = config.max_contact_points
+    if cap == 0:
+        cap = auto_contact_cap(len(objects), fixtures, config, bool(extra_assets or extra_bodies))
+    if cap > 0:
+        numeric += f'<numeric name="max_contact_points" data="{cap}"/>'
     if config.max_geom_pairs > 0:
         numeric += f'<numeric name="max_geom_pairs" data="{config.max_geom_pairs}"/>'
     tx, ty = TABLE_HALF_EXTENT
