@@ -349,6 +349,7 @@ def main(args: Args) -> None:
         "timestep": world_config.timestep,
         "ngeom": world.model.ngeom,
         "collision_pairs": sum(1 for _ in geom_pairs(world.model)),
+        "mjx_contact_cap": W.contact_cap(world.model),
         "measured_steps": steps,
     }
     print(json.dumps(setup, indent=1))

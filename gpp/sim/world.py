@@ -401,6 +401,14 @@ def auto_contact_cap(
     return CONTACTS_PER_OBJECT * max(int(n_objects), 1)
 
 
+def contact_cap(model: mujoco.MjModel) -> int:
+    """The MJX contact cap compiled into a world's model (its `max_contact_points` numeric; -1: none)."""
+    for index in range(model.nnumeric):
+        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_NUMERIC, index) == "max_contact_points":
+            return int(model.numeric_data[model.numeric_adr[index]])
+    return -1
+
+
 def world_xml(
     objects: Sequence[ObjectModel],
     fixtures: Sequence[Fixture] = (),

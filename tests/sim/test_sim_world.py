@@ -107,23 +107,16 @@ def test_bad_fixture_and_empty_world():
         W.build_world([])
 
 
-def _contact_cap(model: mujoco.MjModel) -> int | None:
-    for index in range(model.nnumeric):
-        if mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_NUMERIC, index) == "max_contact_points":
-            return int(model.numeric_data[model.numeric_adr[index]])
-    return None
-
-
 def test_mjx_contact_cap_auto_explicit_and_off():
     objects = [box_object(f"b{i}", (0.04, 0.03, 0.02)) for i in range(3)]
     box = W.packing_box_fixtures()
     far = W.WorldConfig(fixture_region=(0.2, 0.6, -0.3, 0.3))  # the settling region: the box does not collide
     assert W.WorldConfig().max_contact_points == 0  # auto by default
-    assert _contact_cap(W.build_world(objects, box, far).model) == 3 * W.CONTACTS_PER_OBJECT
+    assert W.contact_cap(W.build_world(objects, box, far).model) == 3 * W.CONTACTS_PER_OBJECT
     # a colliding fixture or a robot: contact counts not measured, so no cap
-    assert _contact_cap(W.build_world(objects, box, W.WorldConfig()).model) is None
+    assert W.contact_cap(W.build_world(objects, box, W.WorldConfig()).model) == -1
     assert W.auto_contact_cap(3, (), W.WorldConfig(), extra_geoms=True) == -1
-    assert _contact_cap(W.build_world(objects, (), W.WorldConfig(max_contact_points=-1)).model) is None
-    assert _contact_cap(W.build_world(objects, (), W.WorldConfig(max_contact_points=20)).model) == 20
+    assert W.contact_cap(W.build_world(objects, (), W.WorldConfig(max_contact_points=-1)).model) == -1
+    assert W.contact_cap(W.build_world(objects, (), W.WorldConfig(max_contact_points=20)).model) == 20
     with pytest.raises(GppError, match="must be -1"):
         W.WorldConfig(max_contact_points=-2)
