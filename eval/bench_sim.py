@@ -214,22 +214,33 @@ def bench_variants(
     """MJX env-steps/s for each variant of the world settings, with what it does to the physics after the same
     steps from the same drop states: the fraction of scenes whose state went non-finite, the fastest object's
     speed at the end (m/s; near 0 once settled), and how far (mm) the objects end from where the main settings
-    put them (median and 95th percentile; falling objects are chaotic, so any change moves some a lot).
+    put them (median and 95th percentile; falling objects are chaotic, so any change moves some a lot). A
+    "main, drops 1 um" row gives that chaos's floor: the main settings from drop positions moved by 1 um (a
+    variant moving the objects about as much changes nothing but rounding).
     main: the main settings' `bench_steps` row (its MJX function is compiled)."""
     batch = len(qpos)
     mjx_config = P.PhysicsConfig("mjx")
     qvel = np.zeros((batch, world.model.nv))
     base_state = P.simulate(world.model, qpos, qvel, steps, mjx_config)
     base = _object_positions(world, base_state[0])
+    nudged = qpos.copy()
+    noise = np.random.default_rng(1).normal(0.0, 1e-6, (batch, len(world.object_qpos_adr), 3))
+    for index, adr in enumerate(world.object_qpos_adr):
+        nudged[:, adr : adr + 3] += noise[:, index]
     rows = []
-    for text in ("", *variants):  # "": the main settings, measured by bench_steps
-        world_config = dataclasses.replace(config.world_config(), **parse_variant(text))
+    floor = "main, drops 1 um"
+    for text in ("", floor, *variants):  # "": the main settings, measured by bench_steps
+        fields = parse_variant("" if text == floor else text)
+        world_config = dataclasses.replace(config.world_config(), **fields)
         row = {
             "batch": batch,
             "variant": text or "main",
             **{k: getattr(world_config, k) for k in VARIANT_KEYS.values()},
         }
-        if text:
+        if text == floor:
+            variant, final = world, P.simulate(world.model, nudged, qvel, steps, mjx_config)
+            row["mjx_compile_s"], row["mjx"] = main["mjx_compile_s"], main["mjx"]
+        elif text:
             variant = W.build_world(objects, world.fixtures, world_config)
             start = time.perf_counter()
             final = P.simulate(variant.model, qpos, qvel, steps, mjx_config)
