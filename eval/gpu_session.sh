@@ -99,7 +99,8 @@ sp_cost=""
 [ -f assets/weights/sp_grasp/default/config.json ] && sp_cost=sp
 # largest batch first: each batch size pays its own MJX compilation (about 50 s), and JSON is written per batch
 # shellcheck disable=SC2086
-# SIM_VARIANTS="l=3 i=3,l=3 v=16": MJX settings swept at each batch after its main row (eval/bench_sim.py);
+# SIM_VARIANTS="l=3 i=3,l=3 v=16": MJX settings swept at each batch after its main row (eval/bench_sim.py;
+# "c=-1": every contact slot, the default before the fifteenth session's auto contact cap);
 # SIM_HULL: vertices per collision hull (8: the fastest setting of the twelfth session's H200 table);
 # SIM_SETTLE=False skips MJX settling (about 50 s of compilation per batch size)
 bench sim "${SIM_S:-100}" "" --batches ${SIM_BATCHES:-4096 256 16 1} --max-hull-vertices "${SIM_HULL:-8}" \
