@@ -223,6 +223,7 @@ def bench_variants(
     qvel = np.zeros((batch, world.model.nv))
     base_state = P.simulate(world.model, qpos, qvel, steps, mjx_config)
     base = _object_positions(world, base_state[0])
+    base_finite = np.isfinite(base_state[0]).all(axis=1) & np.isfinite(base_state[1]).all(axis=1)
     nudged = qpos.copy()
     noise = np.random.default_rng(1).normal(0.0, 1e-6, (batch, len(world.object_qpos_adr), 3))
     for index, adr in enumerate(world.object_qpos_adr):
@@ -261,7 +262,9 @@ def bench_variants(
         row["max_speed_m_s"] = (
             float(np.linalg.norm(speeds[finite], axis=-1).max()) if finite.any() else np.nan
         )
-        moved = 1000 * np.linalg.norm(_object_positions(variant, final[0]) - base, axis=-1)[finite]
+        # over the scenes finite in both runs (a scene that blew up in the main run has no reference poses)
+        both = finite & base_finite
+        moved = 1000 * np.linalg.norm(_object_positions(variant, final[0]) - base, axis=-1)[both]
         row["moved_median_mm"] = float(np.median(moved)) if moved.size else np.nan
         row["moved_p95_mm"] = float(np.percentile(moved, 95)) if moved.size else np.nan
         rows.append(row)
