@@ -386,7 +386,9 @@ def _fixture_geom(fixture: Fixture, config: WorldConfig) -> str:
 # the solver carries them all; C MuJoCo only the touching ones. Measured (fifteenth session, packing scene,
 # 8-vertex hulls, from the drop to rest): at most 28 penetrating contacts in MJX (16 scenes x 600 steps) and
 # 25 in C MuJoCo (64 x 1000), i.e. under 5 per object, so 6 per object keeps every touching contact there
-# while the solver carries 36 instead of 84 (1.28x on the 2-core CPU; eval/bench_sim.py `c=` variants).
+# while the solver carries 36 instead of 84: 1.32x on the 2-core CPU (batch 32) and 1.28x on an H100 (batch
+# 4096: 5.13e5 against 4.00e5 env-steps/s), moving objects no more than a 1 um nudge of the drop does
+# (docs/sim.md).
 CONTACTS_PER_OBJECT = 6
 
 
