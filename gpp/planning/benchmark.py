@@ -30,7 +30,14 @@ from gpp.errors import GppError, unknown_name
 from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
 from gpp.planning.astar import RegraspGraph, heuristic_table, masked_min_reference
 from gpp.planning.components import ComponentOptions, default_components
-from gpp.planning.regrasp import Components, ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
+from gpp.planning.regrasp import (
+    Components,
+    ObjectToPlan,
+    PlannerConfig,
+    RegraspPlan,
+    plan_regrasp,
+    score_row_buckets,
+)
 from gpp.transforms import np_apply, np_pose
 
 SP_WEIGHT = 10.0  # stand-in SP predictors' sharpness
@@ -226,6 +233,7 @@ def run_benchmark(
         fast = components_for(cost, False, mc_samples, motion, sp)
         start = time.perf_counter()
         plan_regrasp([objects[0]], [(goal, 0.0, 0)], np.zeros((0, 3)), fast, config, key=seed + 10_000)
+        warm_score_shapes(fast, objects[0], config)
         compile_s = time.perf_counter() - start
         jitted = [
             _row(plan_regrasp([o], [(goal, 0.0, 0)], np.zeros((0, 3)), fast, config, key=seed + i))
@@ -262,6 +270,16 @@ def run_benchmark(
             )
         rows.append(row)
     return rows
+
+
+def warm_score_shapes(components: Components, obj: ObjectToPlan, config: PlannerConfig) -> None:
+    """Compile the scorer for every row count the planner may call it with (`score_row_buckets`), so that
+    an object whose iterations hit a shape the warm-up plan did not meet does not time a compilation."""
+    cloud = obj.in_object_frame()
+    places = np.tile(np.eye(4), (config.temporary_places_per_iteration, 1, 1))
+    for size in score_row_buckets(config.grasps_per_iteration):
+        hands = np.tile(np.eye(4), (size, 1, 1))
+        jax.block_until_ready(components.score(jax.random.key(0), cloud, hands, places))
 
 
 def planner_like_graph(

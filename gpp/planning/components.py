@@ -328,6 +328,10 @@ class BatchedScorer:
         self.config = config
         self.sp = sp
         self.reference = reference
+        # a row's cost does not depend on the other rows scored with it (tested bit for bit for gq, mc, mc+gq,
+        # cu), so the planner may score only an iteration's valid grasps; not sp, whose grasp network runs the
+        # grasps in chunks sorted by their closing-region sizes, which moves costs in the last bit
+        self.rows_independent = not self.preset.needs_sp
         self._inputs_cache = _IdentityCache()
 
     def _make_inputs(self, key: jax.Array, cloud: ObjectFrameCloud):

@@ -796,10 +796,25 @@ def _draw(og: _ObjectGraph, key: jax.Array, components: Components, config: Plan
         place_ok = np.asarray(place_ok, dtype=bool).reshape(n_t)
         places = np.asarray(places, dtype=np.float64).reshape(n_t, 4, 4)
         places = np.where(place_ok[:, None, None], places, og.column_poses[0])
-    (grasp_cost, place_cost), scoring_s = _blocked(
-        components.score, score_key, og.cloud, obj_from_hand, places
-    )
+    # a scorer that says it scores rows independently (`rows_independent`: the same cost bit for bit whatever
+    # rows are beside it) gets only the valid rows (ours), padded with identities to the smallest of
+    # `score_row_buckets`: the sampler often returns fewer grasps than asked (a mug: 15 % of its rows), and
+    # the invalid rows' costs are discarded anyway; other scorers get all n_g rows, as before
+    compact = getattr(components.score, "rows_independent", False)
+    valid = np.flatnonzero(grasp_ok) if compact else np.arange(n_g)
+    size = next(b for b in score_row_buckets(n_g) if b >= len(valid))
+    rows = np.tile(np.eye(4), (size, 1, 1))
+    rows[: len(valid)] = obj_from_hand[valid]
+    (row_cost, place_cost), scoring_s = _blocked(components.score, score_key, og.cloud, rows, places)
+    grasp_cost = np.zeros(n_g)
+    grasp_cost[valid] = np.asarray(row_cost, dtype=np.float64).reshape(size)[: len(valid)]
     return _Draw(obj_from_hand, grasp_ok, places, place_ok, grasp_cost, place_cost, sampling_s, scoring_s)
+
+
+def score_row_buckets(n: int) -> tuple[int, ...]:
+    """The row counts the scorer is called with for `n` grasps per iteration: n/8, n/4, n/2 (rounded up) and
+    n, so an iteration's valid grasps are scored in one of four compiled shapes."""
+    return tuple(sorted({max(1, -(-n // d)) for d in (8, 4, 2)} | {n}))
 
 
 def _grow(

@@ -13,7 +13,7 @@ from gpp.planning.benchmark import (
     run_benchmark,
     sp_for_benchmark,
 )
-from gpp.planning.regrasp import PlannerConfig
+from gpp.planning.regrasp import PlannerConfig, score_row_buckets
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +67,32 @@ def test_profile_names_the_sampler_and_the_search():
     assert text.startswith("cost step: PlanDiagnostics(")
     # the draws ran on the profiled thread (pipeline off), so the sampler appears beside the planner
     assert "plan_regrasp" in text and "sample_grasp_rounds" in text
+
+
+@pytest.mark.parametrize("cost", ["gq", "mc", "mc+gq", "cu", "step"])
+def test_scoring_fewer_rows_gives_their_costs_bit_for_bit(cost):
+    """The planner scores only an iteration's valid grasps, in one of `score_row_buckets` shapes, with a
+    scorer that says `rows_independent`: it must give a row the same cost whatever rows are beside it."""
+    obj = benchmark_object("car", 1000, 1)
+    cloud = obj.in_object_frame()
+    components = components_for(cost, False, 8, False, None)
+    assert components.score.rows_independent
+    hands, _ = components.sample_grasps(jax.random.key(1), cloud, 120)
+    places, _ = components.sample_places(jax.random.key(2), cloud, 3)
+    key = jax.random.key(3)
+    grasps, places_cost = components.score(key, cloud, np.asarray(hands), np.asarray(places))
+    few, few_places = components.score(key, cloud, np.asarray(hands)[:15], np.asarray(places))
+    assert np.array_equal(np.asarray(few), np.asarray(grasps)[:15])
+    assert np.array_equal(np.asarray(few_places), np.asarray(places_cost))
+    if cost != "step":
+        assert len(set(np.asarray(grasps).round(6))) > 1  # the costs differ between grasps
+
+
+def test_sp_scorer_is_scored_on_every_row():
+    assert not components_for("sp", False, 8, False, sp_for_benchmark("narrow")).score.rows_independent
+
+
+def test_score_row_buckets():
+    assert score_row_buckets(500) == (63, 125, 250, 500)
+    assert score_row_buckets(3) == (1, 2, 3)
+    assert all(b >= 1 for b in score_row_buckets(1))
