@@ -238,15 +238,15 @@ def pair_frames(points: np.ndarray, pairs: np.ndarray) -> PairFrames:
 
 
 def hands_from_frames(
-    frames: PairFrames, index: np.ndarray, angles: np.ndarray, offsets: np.ndarray
+    frames: PairFrames, index: np.ndarray | slice, angles: np.ndarray, offsets: np.ndarray
 ) -> np.ndarray:
-    """Host: the (B,) pairs `index` of `frames`, (B,) angles [rad] about y, (B,) offsets [m] along z ->
-    (B, 4, 4) world_from_hand (see `hand_poses_from_pairs`)."""
+    """Host: the (B,) pairs `index` of `frames` (a slice: those rows, no copy), (B,) angles [rad] about y,
+    (B,) offsets [m] along z -> (B, 4, 4) world_from_hand (see `hand_poses_from_pairs`)."""
     y, x0, z0 = frames.y[index], frames.x0[index], frames.z0[index]
     c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
     # rotating about y by angle t: x -> c x - s z, z -> s x + c z
     z = s * x0 + c * z0
-    poses = np.zeros((len(index), 4, 4))
+    poses = np.zeros((len(y), 4, 4))
     poses[:, :3, 0] = c * x0 - s * z0
     poses[:, :3, 1] = y
     poses[:, :3, 2] = z
@@ -263,7 +263,7 @@ def hand_poses_from_pairs(
     y runs from the pair's first point to its second (first point on the left finger), the origin is
     the midpoint moved by `offset` along the rotated z axis.
     """
-    return hands_from_frames(pair_frames(points, pairs), np.arange(len(pairs)), angles, offsets)
+    return hands_from_frames(pair_frames(points, pairs), slice(None), angles, offsets)
 
 
 def draw_hands(
