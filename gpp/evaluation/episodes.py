@@ -32,7 +32,7 @@ from gpp.errors import GppError, unknown_name
 from gpp.evaluation.results import ResultsLog, episode_record, step_record
 from gpp.planning.regrasp import ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
 from gpp.sim.physics import PhysicsConfig, resolve_backend, simulate
-from gpp.sim.scenes import Scene, SceneConfig, make_scenes
+from gpp.sim.scenes import REDRAW_AFTER_ATTEMPTS, Scene, SceneConfig, make_scenes
 from gpp.sim.world import World, WorldConfig
 from gpp.transforms import np_apply, np_invert
 
@@ -500,7 +500,8 @@ class _Runner:
         # one scene at a time. Sensor, networks and cost scoring still run on the accelerator.
         physics_backend = "mujoco" if options.physics_backend == "auto" else options.physics_backend
         self.physics = PhysicsConfig(backend=physics_backend)
-        self.scene_config = SceneConfig(physics=self.physics)
+        # three drops per seed, then another seed: how the committed results' scenes were drawn
+        self.scene_config = SceneConfig(physics=self.physics, max_attempts=REDRAW_AFTER_ATTEMPTS)
         self.world_config = WorldConfig()
         workers = options.workers or min(options.batch, max(1, _cpu_count()))
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers) if workers > 1 else None

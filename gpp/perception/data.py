@@ -154,7 +154,7 @@ def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[Sc
     a CPU worker."""
     from gpp.objects.sets import load_object_set
     from gpp.sensor.camera import reference_clouds
-    from gpp.sim.scenes import make_scenes
+    from gpp.sim.scenes import REDRAW_AFTER_ATTEMPTS, SceneConfig, make_scenes
 
     if config.split not in _OBJECT_SETS:  # a pool worker makes many shards: generate each set once
         _OBJECT_SETS[config.split] = load_object_set(config.split)
@@ -162,7 +162,13 @@ def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[Sc
     gt_cache = _GT_POINTS
     while True:
         try:
-            scenes = make_scenes(config.task, objects, 1, int(rng.integers(2**31)))
+            scenes = make_scenes(
+                config.task,
+                objects,
+                1,
+                int(rng.integers(2**31)),
+                SceneConfig(max_attempts=REDRAW_AFTER_ATTEMPTS),
+            )
         except RuntimeError:  # a scene that never came to rest: draw another one
             continue
         for scene in scenes:

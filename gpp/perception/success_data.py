@@ -312,7 +312,7 @@ def load_perception_models(config: SPDataConfig) -> tuple[Any, Any]:
 def make_shard(config: SPDataConfig, index: int, attempt: int = 0) -> dict[str, np.ndarray]:
     """The samples of shard index: config.scenes_per_shard scenes, deterministic from (seed, index,
     attempt); a shard whose scene never settled is retried with the next scene seed."""
-    from gpp.sim.scenes import make_scenes
+    from gpp.sim.scenes import REDRAW_AFTER_ATTEMPTS, SceneConfig, make_scenes
 
     completer, segmenter = load_perception_models(config)
     rng = np.random.default_rng([config.seed, index, attempt, 4099])
@@ -320,7 +320,13 @@ def make_shard(config: SPDataConfig, index: int, attempt: int = 0) -> dict[str, 
     for _ in range(config.scenes_per_shard):
         for _try in range(4):
             try:
-                scene = make_scenes(config.task, config.split, 1, int(rng.integers(2**31)))[0]
+                scene = make_scenes(
+                    config.task,
+                    config.split,
+                    1,
+                    int(rng.integers(2**31)),
+                    SceneConfig(max_attempts=REDRAW_AFTER_ATTEMPTS),
+                )[0]
                 break
             except RuntimeError:  # a scene that never came to rest: draw another one
                 continue

@@ -72,7 +72,10 @@ class SceneConfig:
     world: WorldConfig = WorldConfig()
     chunk_s: float = 0.4
     max_settle_s: float = 8.0
-    max_attempts: int = 3
+    # Drops per scene before giving up (each from the scene's own random stream, so a scene that settles in
+    # fewer is the same whatever this is). 10, not the 3 of the first sessions: about 1.4 % of packing scenes
+    # need 4-5 (288 scenes measured), which made a batch of 96 fail more often than not.
+    max_attempts: int = 10
     rest_linear_speed: float = 0.01  # m/s
     rest_angular_speed: float = 0.1  # rad/s
     rest_displacement: float = 0.002  # m over one chunk
@@ -307,12 +310,23 @@ def _after_chunk(p: _Pending, qpos: np.ndarray, qvel: np.ndarray, config: SceneC
         _new_attempt(p, config)
 
 
+class SettleError(GppError, RuntimeError):
+    """A scene whose drops never came to rest (a GppError, so the CLI prints it without a traceback; a
+    RuntimeError for the callers that catch it and draw another seed)."""
+
+
+# Drops per seed for the callers that draw another seed when a scene never comes to rest (the episodes, the
+# perception and SP data): their scenes, and so the committed results and datasets, were made with 3.
+REDRAW_AFTER_ATTEMPTS = 3
+
+
 def _new_attempt(p: _Pending, config: SceneConfig) -> None:
     p.attempt += 1
     if p.attempt >= config.max_attempts:
-        raise RuntimeError(
+        raise SettleError(
             f"scene {p.index} (seed {p.seed}) did not come to rest in {config.max_attempts} drops of "
-            f"{config.max_settle_s} s; objects: {', '.join(o.name for o in p.objects)}"
+            f"{config.max_settle_s} s; objects: {', '.join(o.name for o in p.objects)}; try another seed "
+            "or more drops (SceneConfig.max_attempts)"
         )
     _restart(p, config)
 

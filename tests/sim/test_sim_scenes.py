@@ -60,6 +60,20 @@ def test_deterministic_from_seed(packing_scenes):
     assert np.allclose(again.world_from_obj, packing_scenes[0].world_from_obj)
 
 
+def test_a_scene_needing_more_than_three_drops_settles_and_a_hopeless_one_is_a_clear_error():
+    # test1 packing, seed 123: scene 4 comes to rest only on its fourth drop (objects rolled off the workspace
+    # or a boat kept rocking on the first three); with three drops the whole batch used to fail
+    scenes = S.make_scenes("packing", "test1", 5, seed=123)
+    assert len(scenes) == 5 and _max_penetration(scenes[4]) < 0.002
+    with pytest.raises(S.SettleError, match="scene 4 .seed 123. did not come to rest in 3 drops"):
+        S.make_scenes("packing", "test1", 5, seed=123, config=S.SceneConfig(max_attempts=3))
+    # a drop can never rest within one check: a GppError (printed without a traceback) that is also the
+    # RuntimeError the redrawing callers catch
+    with pytest.raises(GppError, match="try another seed or more drops") as error:
+        S.make_scenes("canonical", primitive_pool(), 1, seed=0, config=S.SceneConfig(max_settle_s=0.2))
+    assert isinstance(error.value, RuntimeError)
+
+
 def test_generated_objects_and_coasters():
     (scene,) = S.make_scenes("bottles", "test1", 1, seed=1)
     assert [o.category for o in scene.objects] == ["task_bottle", "task_bottle"]
