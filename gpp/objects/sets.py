@@ -148,11 +148,17 @@ def _is_solid(mesh: trimesh.Trimesh) -> bool:
     )
 
 
+# The largest object a mesh may describe [m]: the gripper opens 8.5 cm and the workspace is 18 x 36 cm, so a
+# mesh over 1 m is almost surely in other units (and its ground-truth cloud would not fit in memory).
+MAX_EXTENT_M = 1.0
+
+
 def load_mesh_file(path: str | Path) -> ObjectModel | None:
     """One mesh file as an ObjectModel (category "custom", name = file stem), repaired where trimesh can.
 
-    Returns None (with a warning naming the file) when the mesh cannot be read or made a watertight volume.
-    Units are taken as metres; the mesh is only translated into the model frame.
+    Returns None (with a warning naming the file) when the mesh cannot be read or made a watertight volume,
+    or is larger than MAX_EXTENT_M. Units are taken as metres; the mesh is only translated into the model
+    frame.
     """
     path = Path(path)
     try:
@@ -174,7 +180,17 @@ def load_mesh_file(path: str | Path) -> ObjectModel | None:
             )
             return None
     longest = float(np.max(mesh.extents))
-    if not 0.005 <= longest <= 2.0:
+    if longest > MAX_EXTENT_M:
+        # the usual cause is a file in millimetres; left in, it would ask the ground-truth ray grid (1 mm
+        # pitch, quadratic in the size) for terabytes
+        warnings.warn(
+            f"skipping {path}: its longest extent is {longest:g} m, over the {MAX_EXTENT_M:g} m an object "
+            "may have (meshes are read as metres; a file in millimetres needs scaling by 0.001, e.g. "
+            "trimesh's mesh.apply_scale(0.001) before export)",
+            stacklevel=2,
+        )
+        return None
+    if longest < 0.005:
         warnings.warn(f"{path}: longest extent {longest:g} m; meshes are read as metres", stacklevel=2)
     return ObjectModel(name=path.stem, category="custom", mesh=to_model_frame(mesh), source=str(path))
 

@@ -143,6 +143,20 @@ def test_unrepairable_and_unreadable_meshes_are_skipped_with_a_warning(tmp_path)
     assert "open.stl" in messages and "garbage.obj" in messages
 
 
+def test_a_mesh_in_millimetres_is_skipped_with_the_hint_not_a_crash(tmp_path):
+    from gpp.geometry.mesh_io import load_mesh_arg
+
+    _box().export(tmp_path / "good.obj")
+    millimetres = _box()
+    millimetres.apply_scale(1000.0)  # 40 x 30 x 20 "m": what a CAD export in mm reads as
+    millimetres.export(tmp_path / "in_mm.stl")
+    with pytest.warns(UserWarning, match=r"in_mm.stl: its longest extent is 40 m.*scaling by 0.001"):
+        objects = load_mesh_folder(tmp_path)
+    assert [o.name for o in objects] == ["good"]
+    with pytest.raises(GppError, match=r"cannot use mesh file .*in_mm.stl.*millimetres"):
+        load_mesh_arg(tmp_path / "in_mm.stl")
+
+
 def test_folder_errors(tmp_path):
     with pytest.raises(GppError, match="does not exist"):
         load_mesh_folder(tmp_path / "missing")
