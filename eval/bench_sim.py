@@ -285,8 +285,15 @@ def bench_settle(objects, args: Args, config: S.SceneConfig, batch: int, mjx: bo
     if mjx:
         j_config = dataclasses.replace(group, physics=P.PhysicsConfig("mjx"))
         # the timed call repeats the compiling call's seed: a seed draws the scenes' object order, and each
-        # order is its own MJX model (its own ~50 s compilation), so another seed would time a compilation
-        S.make_scenes(args.task, list(objects), batch, args.seed + 2, j_config)  # compile
+        # order is its own MJX model (its own ~50 s compilation), so another seed would time a compilation.
+        # The compiling call stops after its first chunk (one drop, no rest possible in one check): the
+        # jitted rollout is cached by the model's structure, so the timed call reuses it without the compiling
+        # call settling every scene too
+        warm = dataclasses.replace(j_config, max_settle_s=j_config.chunk_s, max_attempts=1)
+        try:
+            S.make_scenes(args.task, list(objects), batch, args.seed + 2, warm)
+        except S.SettleError:
+            pass
         start = time.perf_counter()
         S.make_scenes(args.task, list(objects), batch, args.seed + 2, j_config)
         row["mjx"] = batch / (time.perf_counter() - start)
@@ -402,6 +409,7 @@ def main(args: Args) -> None:
         settle_rows.append(row)
         settled = scenes if len(scenes) > len(settled) else settled
         print(_table("scenes settled/s", settle_rows[-1:], list(settle_rows[-1])), flush=True)
+        write()
         sensor_rows.append(bench_sensor(settled, batch, args.reference_cap))
         print(_table("clouds rendered/s", sensor_rows[-1:], list(sensor_rows[-1])), flush=True)
         write()
