@@ -13,6 +13,7 @@ import json
 import re
 from collections.abc import Sequence
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import trimesh
@@ -198,9 +199,13 @@ def _stacked_drops(
 
 
 def _off_table(world: World, qpos: np.ndarray, margin: float) -> np.ndarray:
-    """(n,) bool: object centre outside the workspace by more than margin, or below the table."""
-    poses = world.poses_from_qpos(qpos)
-    x, y, z = poses[:, 0, 3], poses[:, 1, 3], poses[:, 2, 3]
+    """(..., n) bool: object centre outside the workspace by more than margin, or below the table."""
+    return _off_table_at(world.poses_from_qpos(qpos), margin)
+
+
+def _off_table_at(poses: np.ndarray, margin: float) -> np.ndarray:
+    """`_off_table` of (..., n, 4, 4) object poses."""
+    x, y, z = poses[..., 0, 3], poses[..., 1, 3], poses[..., 2, 3]
     return (
         (x < frames.WORKSPACE_X[0] - margin)
         | (x > frames.WORKSPACE_X[1] + margin)
@@ -267,21 +272,54 @@ def _settle(pending: list[_Pending], config: SceneConfig, progress=None, task_id
                 steps,
                 config.physics,
             )
-            for p, q, v in zip(run, qpos, qvel, strict=True):
-                if not p.done:
-                    _after_chunk(p, q, v, config)
+            _check_chunk(run, qpos, qvel, config)
         if progress is not None:
             progress.update(task_id, completed=sum(p.done for p in pending))
 
 
-def _after_chunk(p: _Pending, qpos: np.ndarray, qvel: np.ndarray, config: SceneConfig) -> None:
+class _Chunk(NamedTuple):
+    """What one chunk did to one scene's objects, each (n,): moved [m], off the table, speeds."""
+
+    moved: np.ndarray
+    off: np.ndarray
+    lin: np.ndarray
+    ang: np.ndarray
+
+
+def _chunk_of(world: World, before: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, margin: float) -> _Chunk:
+    """`_Chunk` of scenes sharing one object layout: before, qpos (..., nq), qvel (..., nv) -> (..., n)
+    each (the same arithmetic per element whatever the batch: batched and per-scene checks agree bit for
+    bit)."""
+    poses = world.poses_from_qpos(qpos)
+    moved = np.linalg.norm(poses[..., :3, 3] - world.poses_from_qpos(before)[..., :3, 3], axis=-1)
+    lin, ang = world.object_speeds(qvel)
+    return _Chunk(moved, _off_table_at(poses, margin), lin, ang)
+
+
+def _check_chunk(run: list[_Pending], qpos: np.ndarray, qvel: np.ndarray, config: SceneConfig) -> None:
+    """`_after_chunk` for every scene of a run not done yet, the per-object checks computed for all scenes of
+    one object layout at once (a batch of 4,096 scenes took about 1 s of host time per chunk one by one)."""
+    layouts: dict[tuple, list[int]] = {}
+    for i, p in enumerate(run):
+        if not p.done:
+            layouts.setdefault((p.world.object_qpos_adr, p.world.object_qvel_adr), []).append(i)
+    for rows in layouts.values():
+        world = run[rows[0]].world
+        before = np.stack([run[i].qpos for i in rows])
+        chunk = _chunk_of(world, before, qpos[rows], qvel[rows], config.off_table_margin)
+        for k, i in enumerate(rows):
+            _after_chunk(run[i], qpos[i], qvel[i], config, _Chunk(*(a[k] for a in chunk)))
+
+
+def _after_chunk(
+    p: _Pending, qpos: np.ndarray, qvel: np.ndarray, config: SceneConfig, chunk: _Chunk | None = None
+) -> None:
     world = p.world
-    moved = np.linalg.norm(
-        world.poses_from_qpos(qpos)[:, :3, 3] - world.poses_from_qpos(p.qpos)[:, :3, 3], axis=1
-    )
+    if chunk is None:
+        chunk = _chunk_of(world, p.qpos, qpos, qvel, config.off_table_margin)
+    moved, off = chunk.moved, chunk.off
     p.qpos, p.qvel = qpos, qvel
     p.elapsed += config.chunk_s
-    off = _off_table(world, qpos, config.off_table_margin)
     if off.any():
         p.redrops += int(off.sum())
         if p.redrops > config.max_redrops * len(p.objects):
@@ -299,7 +337,7 @@ def _after_chunk(p: _Pending, qpos: np.ndarray, qvel: np.ndarray, config: SceneC
             p.qvel[adr_v : adr_v + 6] = 0.0
         p.qpos = world.qpos_from_poses(poses, qpos)
         return
-    lin, ang = world.object_speeds(qvel)
+    lin, ang = chunk.lin, chunk.ang
     if (
         (lin < config.rest_linear_speed).all()
         and (ang < config.rest_angular_speed).all()

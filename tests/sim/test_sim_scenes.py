@@ -74,6 +74,23 @@ def test_a_scene_needing_more_than_three_drops_settles_and_a_hopeless_one_is_a_c
     assert isinstance(error.value, RuntimeError)
 
 
+def test_the_batched_rest_checks_equal_the_per_scene_ones(packing_scenes):
+    # _check_chunk computes moved distances, off-table flags and speeds for a whole batch at once; each row
+    # must be bit for bit what the one-scene computation gives (the settled poses depend on it)
+    world, qpos = S.scene_world(packing_scenes[0])
+    rng = np.random.default_rng(0)
+    before = qpos[None] + rng.normal(0, 0.05, (64, world.model.nq))
+    after = before + rng.normal(0, 0.02, before.shape)
+    after[5, world.object_qpos_adr[2]] = 9.0  # one object far off the table
+    qvel = rng.normal(0, 0.1, (64, world.model.nv))
+    batched = S._chunk_of(world, before, after, qvel, 0.0)
+    assert batched.off[5, 2] and batched.off.sum() >= 1
+    for i in range(64):
+        single = S._chunk_of(world, before[i], after[i], qvel[i], 0.0)
+        for a, b in zip(batched, single, strict=True):
+            np.testing.assert_array_equal(a[i], b)
+
+
 def test_generated_objects_and_coasters():
     (scene,) = S.make_scenes("bottles", "test1", 1, seed=1)
     assert [o.category for o in scene.objects] == ["task_bottle", "task_bottle"]
