@@ -320,6 +320,12 @@ def _after_chunk(
     moved, off = chunk.moved, chunk.off
     p.qpos, p.qvel = qpos, qvel
     p.elapsed += config.chunk_s
+    if not (np.isfinite(qpos).all() and np.isfinite(qvel).all()):
+        # the scene blew up (MJX with small hulls: about 0.5 % of packing drops): it can never rest or leave
+        # the table (NaN compares false), so drop it again now instead of after max_settle_s (the same new
+        # attempt from the same random stream, sooner)
+        _new_attempt(p, config)
+        return
     if off.any():
         p.redrops += int(off.sum())
         if p.redrops > config.max_redrops * len(p.objects):

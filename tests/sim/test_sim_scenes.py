@@ -91,6 +91,19 @@ def test_the_batched_rest_checks_equal_the_per_scene_ones(packing_scenes):
             np.testing.assert_array_equal(a[i], b)
 
 
+def test_a_scene_that_blew_up_is_dropped_again_at_once(packing_scenes):
+    world, qpos = S.scene_world(packing_scenes[0])
+    p = S._Pending(
+        0, 0, packing_scenes[0].objects, (), world, np.random.default_rng(0), qpos, np.zeros(world.model.nv)
+    )
+    config = S.SceneConfig()
+    blown = qpos.copy()
+    blown[world.object_qpos_adr[1]] = np.nan
+    S._after_chunk(p, blown, np.zeros(world.model.nv), config)
+    assert p.attempt == 1 and not p.done and p.elapsed == 0.0  # restarted: fresh finite drop poses
+    assert np.isfinite(p.qpos).all()
+
+
 def test_generated_objects_and_coasters():
     (scene,) = S.make_scenes("bottles", "test1", 1, seed=1)
     assert [o.category for o in scene.objects] == ["task_bottle", "task_bottle"]
