@@ -198,13 +198,9 @@ def _stacked_drops(
     return poses
 
 
-def _off_table(world: World, qpos: np.ndarray, margin: float) -> np.ndarray:
-    """(..., n) bool: object centre outside the workspace by more than margin, or below the table."""
-    return _off_table_at(world.poses_from_qpos(qpos), margin)
-
-
 def _off_table_at(poses: np.ndarray, margin: float) -> np.ndarray:
-    """`_off_table` of (..., n, 4, 4) object poses."""
+    """(..., n, 4, 4) object poses -> (..., n) bool: object centre outside the workspace by more than margin,
+    or below the table."""
     x, y, z = poses[..., 0, 3], poses[..., 1, 3], poses[..., 2, 3]
     return (
         (x < frames.WORKSPACE_X[0] - margin)
