@@ -19,7 +19,7 @@ from gpp.errors import GppError
 @dataclasses.dataclass(frozen=True)
 class Args:
     scene: Path
-    """Scene folder written by `gpp scene` (scene.json + cloud.npz)."""
+    """Scene folder written by `gpp scene` (scene.json + cloud.npz), or its scene.json."""
     out: Path
     """Output folder (created)."""
     gt_segmentation: bool = False
@@ -106,7 +106,8 @@ def run(args: Args) -> int:
     from gpp.sim.scenes import load_scene
 
     scene = load_scene(args.scene)
-    cloud = read_cloud(Path(args.scene) / "cloud.npz")
+    folder = Path(args.scene) if Path(args.scene).is_dir() else Path(args.scene).parent  # or its scene.json
+    cloud = read_cloud(folder / "cloud.npz")
     task = args.task or scene.task
     if task not in TASK_THRESHOLD:
         from gpp.errors import unknown_name

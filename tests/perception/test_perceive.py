@@ -64,6 +64,11 @@ def test_perceive_with_ground_truth_segmentation(scene_dir, weights, tmp_path):
         assert data["completion_certainty"].shape == (TINY_COMP.num_points_out,)
         np.testing.assert_array_equal(data["segment_certainty"], 1.0)
     assert (out / "object_0.png").read_bytes()[:4] == b"\x89PNG"
+    # the scene.json path names the scene as well as its folder
+    again = tmp_path / "again"
+    args = ["perceive", "--scene", str(scene_dir / "scene.json"), "--out", str(again), "--gt-segmentation"]
+    assert main([*args, "--completer", str(weights / "comp")]) == 0
+    assert json.loads((again / "perception.json").read_text())["objects"] == summary["objects"]
 
 
 def test_perceive_with_the_network(scene_dir, weights, tmp_path):
