@@ -43,6 +43,9 @@ def main(argv: list[str] | None = None) -> int:
     module = importlib.import_module(f"gpp.commands.{name}")
     args = tyro.cli(module.Args, args=rest, prog=f"gpp {name}", description=module.__doc__)
     try:
+        seed = getattr(args, "seed", None)
+        if isinstance(seed, int) and seed < 0:  # numpy's generators take non-negative seeds only
+            raise GppError(f"--seed must be >= 0, got {seed}")
         return int(module.run(args) or 0)
     except GppError as error:
         print(f"gpp {name}: error: {error}", file=sys.stderr)

@@ -16,3 +16,16 @@ def test_unknown_command_lists_valid_ones(capsys):
     err = capsys.readouterr().err
     assert "unknown command 'no-such-command'" in err
     assert "valid commands" in err
+
+
+def test_a_negative_seed_is_a_clear_error_for_every_command_that_takes_one(capsys, tmp_path):
+    mesh = ["--mesh", str(tmp_path / "m.obj")]
+    extra = {
+        "plan": [*mesh, "--start", "0.4 0 0 1 0 0 0", "--goal", "0.4 0 0 1 0 0 0"],
+        "grasps": mesh,
+        "places": mesh,
+        "perceive": ["--scene", str(tmp_path)],
+    }
+    for name in ("scene", "objects", "eval", "plan", "grasps", "places", "perceive"):
+        assert cli.main([name, "--seed", "-1", "--out", str(tmp_path / name), *extra.get(name, [])]) == 1
+        assert f"gpp {name}: error: --seed must be >= 0, got -1" in capsys.readouterr().err
