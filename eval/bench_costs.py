@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import tyro
 
 
 @dataclasses.dataclass(frozen=True)
@@ -353,4 +352,6 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

@@ -13,12 +13,9 @@ from __future__ import annotations
 import dataclasses
 import json
 import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
-
-import tyro
 
 import gpp  # noqa: F401  (process flags before jax)
 
@@ -135,4 +132,6 @@ def main(args: Args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(tyro.cli(Args, description=__doc__)))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args, __doc__))

@@ -17,8 +17,6 @@ import platform
 import time
 from pathlib import Path
 
-import tyro
-
 
 @dataclasses.dataclass(frozen=True)
 class Args:
@@ -266,10 +264,9 @@ def print_rejections(console, rows) -> None:
     console.print(table)
 
 
-if __name__ == "__main__":
-    from gpp.errors import GppError
+if (
+    __name__ == "__main__"
+):  # a GppError (e.g. the shipped SP networks are missing) is a message, not a traceback
+    from gpp.errors import run_script
 
-    try:
-        main(tyro.cli(Args))
-    except GppError as error:  # e.g. the shipped SP networks are missing: a message, not a traceback
-        raise SystemExit(f"error: {error}") from None
+    raise SystemExit(run_script(main, Args))

@@ -21,7 +21,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import tyro
 
 
 @dataclasses.dataclass(frozen=True)
@@ -365,4 +364,6 @@ def main(args: Args) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(tyro.cli(Args)))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

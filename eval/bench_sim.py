@@ -20,7 +20,6 @@ from pathlib import Path
 import jax
 import mujoco
 import numpy as np
-import tyro
 
 import gpp  # noqa: F401  (sets XLA flags before jax initialises)
 from gpp.objects import sample_objects
@@ -425,4 +424,6 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

@@ -21,8 +21,6 @@ import dataclasses
 import json
 from pathlib import Path
 
-import tyro
-
 
 @dataclasses.dataclass(frozen=True)
 class Args:
@@ -172,4 +170,6 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

@@ -27,7 +27,6 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import tyro
 from scipy.spatial import cKDTree
 
 VARIANTS = (
@@ -419,4 +418,6 @@ def main(args: Args) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(tyro.cli(Args)))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

@@ -12,10 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 from pathlib import Path
-
-import tyro
 
 import gpp  # noqa: F401  (process flags before jax)
 
@@ -155,4 +152,6 @@ def main(args: Args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(tyro.cli(Args)))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

@@ -16,8 +16,6 @@ import json
 from collections import Counter
 from pathlib import Path
 
-import tyro
-
 
 @dataclasses.dataclass(frozen=True)
 class Args:
@@ -106,4 +104,6 @@ def main(args: Args) -> None:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

@@ -12,12 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
-import tyro
 
 import gpp  # noqa: F401  (process flags before jax)
 from gpp.errors import GppError
@@ -105,4 +103,6 @@ def main(args: Args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(tyro.cli(Args)))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

@@ -29,3 +29,24 @@ def test_a_negative_seed_is_a_clear_error_for_every_command_that_takes_one(capsy
     for name in ("scene", "objects", "eval", "plan", "grasps", "places", "perceive"):
         assert cli.main([name, "--seed", "-1", "--out", str(tmp_path / name), *extra.get(name, [])]) == 1
         assert f"gpp {name}: error: --seed must be >= 0, got -1" in capsys.readouterr().err
+
+
+def test_the_scripts_print_a_gpp_error_as_one_line(monkeypatch, capsys):
+    import dataclasses
+
+    from gpp.errors import GppError, run_script
+
+    @dataclasses.dataclass(frozen=True)
+    class Args:
+        n: int = 1
+
+    def main(args):
+        if args.n < 0:
+            raise GppError(f"n must be >= 0, got {args.n}")
+        return None
+
+    monkeypatch.setattr("sys.argv", ["eval/some_script.py", "--n", "-2"])
+    assert run_script(main, Args) == 1
+    assert capsys.readouterr().err == "some_script: error: n must be >= 0, got -2\n"
+    monkeypatch.setattr("sys.argv", ["eval/some_script.py"])
+    assert run_script(main, Args) == 0

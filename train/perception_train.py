@@ -8,11 +8,8 @@ Examples:
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from pathlib import Path
-
-import tyro
 
 import gpp  # noqa: F401  (process flags before jax)
 from gpp.perception.recipes import get_recipe, run_recipe
@@ -93,4 +90,6 @@ def main(args: Args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(tyro.cli(Args)))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))

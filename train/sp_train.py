@@ -10,10 +10,7 @@ Weights land in OUT/weights/sp_grasp/default and OUT/weights/sp_place/default; e
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
-
-import tyro
 
 import gpp  # noqa: F401  (process flags before jax)
 from gpp.perception.success_recipes import get_recipe, run_sp_recipe
@@ -63,4 +60,6 @@ def main(args: Args) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main(tyro.cli(Args)))
+    from gpp.errors import run_script
+
+    raise SystemExit(run_script(main, Args))
