@@ -182,7 +182,7 @@ def load_mesh_file(path: str | Path) -> ObjectModel | None:
     longest = float(np.max(mesh.extents))
     if longest > MAX_EXTENT_M:
         # the usual cause is a file in millimetres; left in, it would ask the ground-truth ray grid (1 mm
-        # pitch, quadratic in the size) for terabytes
+        # pitch, quadratic in the size) for over 100 GiB
         warnings.warn(
             f"skipping {path}: its longest extent is {longest:g} m, over the {MAX_EXTENT_M:g} m an object "
             "may have (meshes are read as metres; a file in millimetres needs scaling by 0.001, e.g. "
