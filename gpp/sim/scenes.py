@@ -74,8 +74,8 @@ class SceneConfig:
     chunk_s: float = 0.4
     max_settle_s: float = 8.0
     # Drops per scene before giving up (each from the scene's own random stream, so a scene that settles in
-    # fewer is the same whatever this is). 10, not the 3 of the first sessions: about 1.4 % of packing scenes
-    # need 4-5 (288 scenes measured), which made a batch of 96 fail more often than not.
+    # fewer is the same whatever this is). 10, not the 3 of the first sessions: 4 of 192 packing scenes
+    # needed 4-6 (none of 96 canonical ones), which made a batch of 96 fail more often than not.
     max_attempts: int = 10
     rest_linear_speed: float = 0.01  # m/s
     rest_angular_speed: float = 0.1  # rad/s
