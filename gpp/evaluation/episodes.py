@@ -32,7 +32,7 @@ from gpp.errors import GppError, unknown_name
 from gpp.evaluation.results import ResultsLog, episode_record, step_record
 from gpp.planning.regrasp import ObjectToPlan, PlannerConfig, RegraspPlan, plan_regrasp
 from gpp.sim.physics import PhysicsConfig, resolve_backend, simulate
-from gpp.sim.scenes import REDRAW_AFTER_ATTEMPTS, Scene, SceneConfig, make_scenes
+from gpp.sim.scenes import Scene, SceneConfig, first_settled_scene
 from gpp.sim.world import World, WorldConfig
 from gpp.transforms import np_apply, np_invert
 
@@ -500,8 +500,7 @@ class _Runner:
         # one scene at a time. Sensor, networks and cost scoring still run on the accelerator.
         physics_backend = "mujoco" if options.physics_backend == "auto" else options.physics_backend
         self.physics = PhysicsConfig(backend=physics_backend)
-        # three drops per seed, then another seed: how the committed results' scenes were drawn
-        self.scene_config = SceneConfig(physics=self.physics, max_attempts=REDRAW_AFTER_ATTEMPTS)
+        self.scene_config = SceneConfig(physics=self.physics)
         self.world_config = WorldConfig()
         workers = options.workers or min(options.batch, max(1, _cpu_count()))
         self.pool = concurrent.futures.ThreadPoolExecutor(max_workers=workers) if workers > 1 else None
@@ -531,15 +530,9 @@ class _Runner:
         from gpp.sensor.ground_truth import ground_truth_cloud
         from gpp.sim.scenes import scene_world
 
-        seed = episode_seed(self.seed, index)
-        for attempt in range(1, 4):
-            try:
-                scene = make_scenes(self.config.task, self.config.source, 1, seed, self.scene_config)[0]
-                break
-            except RuntimeError:  # the drop never came to rest: draw another scene, deterministically
-                if attempt == 3:
-                    raise
-                seed = episode_seed(self.seed * 1000 + attempt, index)
+        # a drop that never comes to rest: another scene, deterministically (three seeds)
+        seeds = [episode_seed(self.seed, index)] + [episode_seed(self.seed * 1000 + a, index) for a in (1, 2)]
+        seed, scene = first_settled_scene(self.config.task, self.config.source, seeds, self.scene_config)
         world, qpos = scene_world(scene, self.world_config)
         clouds = [ground_truth_cloud(obj) for obj in scene.objects]
         return _Episode(

@@ -9,6 +9,7 @@ written atomically (temporary file + rename), so a stopped run resumes by skippi
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import multiprocessing
 import os
@@ -154,59 +155,51 @@ def _sim_views(config: DataConfig, rng: np.random.Generator) -> Iterator[list[Sc
     a CPU worker."""
     from gpp.objects.sets import load_object_set
     from gpp.sensor.camera import reference_clouds
-    from gpp.sim.scenes import REDRAW_AFTER_ATTEMPTS, SceneConfig, make_scenes
+    from gpp.sim.scenes import first_settled_scene
 
     if config.split not in _OBJECT_SETS:  # a pool worker makes many shards: generate each set once
         _OBJECT_SETS[config.split] = load_object_set(config.split)
     objects = _OBJECT_SETS[config.split]
     gt_cache = _GT_POINTS
     while True:
-        try:
-            scenes = make_scenes(
-                config.task,
-                objects,
-                1,
-                int(rng.integers(2**31)),
-                SceneConfig(max_attempts=REDRAW_AFTER_ATTEMPTS),
+        # a scene that never came to rest: draw another one
+        seeds = (int(rng.integers(2**31)) for _ in itertools.count())
+        _, scene = first_settled_scene(config.task, objects, seeds)
+        order = rng.permutation(len(scene.objects))
+        subscenes = []
+        for keep in range(len(scene.objects), 0, -1):
+            present = np.sort(order[:keep])
+            subscenes.append(
+                dataclasses.replace(
+                    scene,
+                    objects=tuple(scene.objects[i] for i in present),
+                    world_from_obj=scene.world_from_obj[present],
+                )
             )
-        except RuntimeError:  # a scene that never came to rest: draw another one
-            continue
-        for scene in scenes:
-            order = rng.permutation(len(scene.objects))
-            subscenes = []
-            for keep in range(len(scene.objects), 0, -1):
-                present = np.sort(order[:keep])
-                subscenes.append(
-                    dataclasses.replace(
-                        scene,
-                        objects=tuple(scene.objects[i] for i in present),
-                        world_from_obj=scene.world_from_obj[present],
-                    )
+        views = []
+        for sub, cloud in zip(subscenes, reference_clouds(subscenes), strict=True):
+            first = np.asarray(cloud.view) == 0
+            described = []
+            for obj, pose in zip(sub.objects, sub.world_from_obj, strict=True):
+                if obj.name not in gt_cache:
+                    gt_cache[obj.name] = ground_truth_points(obj)
+                model_points = gt_cache[obj.name]
+                if len(model_points) == 0:  # no ground truth: segmentation sample only
+                    described.append((obj.category, obj.name, None))
+                    continue
+                pick = rng.choice(
+                    len(model_points), config.gt_points, replace=len(model_points) < config.gt_points
                 )
-            views = []
-            for sub, cloud in zip(subscenes, reference_clouds(subscenes), strict=True):
-                first = np.asarray(cloud.view) == 0
-                described = []
-                for obj, pose in zip(sub.objects, sub.world_from_obj, strict=True):
-                    if obj.name not in gt_cache:
-                        gt_cache[obj.name] = ground_truth_points(obj)
-                    model_points = gt_cache[obj.name]
-                    if len(model_points) == 0:  # no ground truth: segmentation sample only
-                        described.append((obj.category, obj.name, None))
-                        continue
-                    pick = rng.choice(
-                        len(model_points), config.gt_points, replace=len(model_points) < config.gt_points
-                    )
-                    world = model_points[pick] @ pose[:3, :3].T + pose[:3, 3]
-                    described.append((obj.category, obj.name, world.astype(np.float32)))
-                views.append(
-                    SceneView(
-                        np.asarray(cloud.points, np.float32)[first],
-                        np.asarray(cloud.ids, np.int64)[first],
-                        tuple(described),
-                    )
+                world = model_points[pick] @ pose[:3, :3].T + pose[:3, 3]
+                described.append((obj.category, obj.name, world.astype(np.float32)))
+            views.append(
+                SceneView(
+                    np.asarray(cloud.points, np.float32)[first],
+                    np.asarray(cloud.ids, np.int64)[first],
+                    tuple(described),
                 )
-            yield views
+            )
+        yield views
 
 
 _SOURCE_FNS: dict[str, Callable[[DataConfig, np.random.Generator], Iterator[list[SceneView]]]] = {

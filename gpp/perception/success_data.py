@@ -312,26 +312,17 @@ def load_perception_models(config: SPDataConfig) -> tuple[Any, Any]:
 def make_shard(config: SPDataConfig, index: int, attempt: int = 0) -> dict[str, np.ndarray]:
     """The samples of shard index: config.scenes_per_shard scenes, deterministic from (seed, index,
     attempt); a shard whose scene never settled is retried with the next scene seed."""
-    from gpp.sim.scenes import REDRAW_AFTER_ATTEMPTS, SceneConfig, make_scenes
+    from gpp.sim.scenes import first_settled_scene
 
     completer, segmenter = load_perception_models(config)
     rng = np.random.default_rng([config.seed, index, attempt, 4099])
     parts = []
     for _ in range(config.scenes_per_shard):
-        for _try in range(4):
-            try:
-                scene = make_scenes(
-                    config.task,
-                    config.split,
-                    1,
-                    int(rng.integers(2**31)),
-                    SceneConfig(max_attempts=REDRAW_AFTER_ATTEMPTS),
-                )[0]
-                break
-            except RuntimeError:  # a scene that never came to rest: draw another one
-                continue
-        else:
-            raise GppError(f"shard {index}: no scene settled in 4 tries")
+        seeds = (int(rng.integers(2**31)) for _try in range(4))  # a scene that never came to rest: another
+        try:
+            _, scene = first_settled_scene(config.task, config.split, seeds)
+        except RuntimeError:
+            raise GppError(f"shard {index}: no scene settled in 4 tries") from None
         parts.append(scene_samples(scene, completer, segmenter, config, rng))
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import NamedTuple
 
@@ -307,12 +307,8 @@ def _check_chunk(run: list[_Pending], qpos: np.ndarray, qvel: np.ndarray, config
             _after_chunk(run[i], qpos[i], qvel[i], config, _Chunk(*(a[k] for a in chunk)))
 
 
-def _after_chunk(
-    p: _Pending, qpos: np.ndarray, qvel: np.ndarray, config: SceneConfig, chunk: _Chunk | None = None
-) -> None:
+def _after_chunk(p: _Pending, qpos: np.ndarray, qvel: np.ndarray, config: SceneConfig, chunk: _Chunk) -> None:
     world = p.world
-    if chunk is None:
-        chunk = _chunk_of(world, p.qpos, qpos, qvel, config.off_table_margin)
     moved, off = chunk.moved, chunk.off
     p.qpos, p.qvel = qpos, qvel
     p.elapsed += config.chunk_s
@@ -356,7 +352,8 @@ class SettleError(GppError, RuntimeError):
 
 
 # Drops per seed for the callers that draw another seed when a scene never comes to rest (the episodes, the
-# perception and SP data): their scenes, and so the committed results and datasets, were made with 3.
+# perception and SP data, through `first_settled_scene`): their scenes, and so the committed results and
+# datasets, were made with 3.
 REDRAW_AFTER_ATTEMPTS = 3
 
 
@@ -427,6 +424,24 @@ def make_scenes(
         Scene(task, p.objects, p.world.poses_from_qpos(p.qpos), seed * 1_000_003 + p.index, p.fixtures)
         for p in pending
     ]
+
+
+def first_settled_scene(
+    task: str,
+    objects_or_split: str | Path | Sequence[ObjectModel],
+    seeds: Iterable[int],
+    config: SceneConfig = SceneConfig(),
+) -> tuple[int, Scene]:
+    """(seed, scene) of the first of `seeds` whose scene comes to rest within REDRAW_AFTER_ATTEMPTS drops
+    (seeds are drawn lazily, one per failed scene); the last seed's SettleError when every one fails."""
+    config = dataclasses.replace(config, max_attempts=REDRAW_AFTER_ATTEMPTS)
+    error: RuntimeError | None = None
+    for seed in seeds:
+        try:
+            return seed, make_scenes(task, objects_or_split, 1, seed, config)[0]
+        except RuntimeError as failure:  # the drops never came to rest: the next seed
+            error = failure
+    raise error if error is not None else GppError("first_settled_scene needs at least one seed")
 
 
 def scene_world(scene: Scene, config: WorldConfig | None = None) -> tuple[World, np.ndarray]:

@@ -72,6 +72,12 @@ def test_a_scene_needing_more_than_three_drops_settles_and_a_hopeless_one_is_a_c
     with pytest.raises(GppError, match="try another seed or more drops") as error:
         S.make_scenes("canonical", primitive_pool(), 1, seed=0, config=S.SceneConfig(max_settle_s=0.2))
     assert isinstance(error.value, RuntimeError)
+    # the redrawing callers' helper: the first seed that settles within 3 drops, seeds drawn lazily
+    seeds = iter([5, 6])
+    seed, scene = S.first_settled_scene("canonical", primitive_pool(), seeds)
+    assert seed == 5 and next(seeds) == 6 and len(scene.objects) == 5
+    with pytest.raises(S.SettleError, match="in 3 drops"):
+        S.first_settled_scene("canonical", primitive_pool(), [0, 1], S.SceneConfig(max_settle_s=0.2))
 
 
 def test_the_batched_rest_checks_equal_the_per_scene_ones(packing_scenes):
@@ -99,7 +105,8 @@ def test_a_scene_that_blew_up_is_dropped_again_at_once(packing_scenes):
     config = S.SceneConfig()
     blown = qpos.copy()
     blown[world.object_qpos_adr[1]] = np.nan
-    S._after_chunk(p, blown, np.zeros(world.model.nv), config)
+    still = np.zeros(world.model.nv)
+    S._after_chunk(p, blown, still, config, S._chunk_of(world, qpos, blown, still, config.off_table_margin))
     assert p.attempt == 1 and not p.done and p.elapsed == 0.0  # restarted: fresh finite drop poses
     assert np.isfinite(p.qpos).all()
 
