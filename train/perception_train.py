@@ -36,6 +36,9 @@ class Args:
     # the segmenter's input gains k-NN shape features (SegmentationConfig.local_shape); a changed input width
     # trains from scratch: --resume cannot continue a segmenter without them
     segmentation_local_shape: bool = False
+    # the segmenter's backbone (SegmentationConfig.backbone): dgcnn (the shipped one) or heightmap (ours: a
+    # top-down height map through a 2D U-Net); another backbone trains from scratch (as with local_shape)
+    segmentation_backbone: str | None = None
 
 
 def main(args: Args) -> int:
@@ -50,6 +53,10 @@ def main(args: Args) -> int:
     if args.segmentation_local_shape:
         recipe = dataclasses.replace(
             recipe, segmentation=dataclasses.replace(recipe.segmentation, local_shape=True)
+        )
+    if args.segmentation_backbone is not None:
+        recipe = dataclasses.replace(
+            recipe, segmentation=dataclasses.replace(recipe.segmentation, backbone=args.segmentation_backbone)
         )
     if args.data_time_budget_s is not None:
         recipe = dataclasses.replace(recipe, data_time_budget_s=args.data_time_budget_s)

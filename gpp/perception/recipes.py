@@ -102,7 +102,12 @@ def _cpu() -> Recipe:
     return Recipe(
         name="cpu",
         segmentation=SegmentationConfig.for_task(
-            "packing", edge_widths=(32, 32), edge2_width=32, global_width=256, head_widths=(128, 64)
+            "packing",
+            edge_widths=(32, 32),
+            edge2_width=32,
+            global_width=256,
+            head_widths=(128, 64),
+            image_widths=(16, 32, 64, 128),  # with --segmentation-backbone heightmap
         ),
         completion=CompletionConfig.for_task("packing"),
         train_data=data,

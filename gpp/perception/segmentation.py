@@ -4,6 +4,8 @@ BoNet-style interface: a scene cloud (N, 3) -> an (N, K) matrix of per-point pro
 slots; label = argmax, U = row max, points with U below the task's threshold unlabeled. The network is a
 light DGCNN (two edge convolutions over the k-NN graph, a global max-pooled feature) with K object slots
 plus one background slot, trained through an exact optimal assignment between slots and ground-truth objects.
+`SegmentationConfig.backbone = "heightmap"` (ours) replaces the point network by a 2D U-Net over a top-down
+height map of the cloud (`HeightmapNet`), with the same interface, slots and loss.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from gpp.perception.pointnet import EdgeConv, SharedMLP, knn_indices
 # Per-task number of slots and unlabeled threshold (DESIGN.md "Segmentation"; reference code).
 TASK_SLOTS = {"packing": 6, "canonical": 6, "bottles": 4, "blocks": 6}
 TASK_THRESHOLD = {"packing": 0.60, "canonical": 0.60, "bottles": 0.75, "blocks": 0.80}
+BACKBONES = ("dgcnn", "heightmap")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,8 +45,24 @@ class SegmentationConfig:
     # Ours, not the reference's: append local shape features of each point's k-NN neighbourhood to the input
     # (`local_shape_features`), so that the creases between touching objects are visible to the first layer.
     local_shape: bool = False
+    # Ours, not the reference's: "dgcnn" (the edge-convolution network above) or "heightmap" (the cloud
+    # rasterised into a top-down height map of grid_cells x grid_cells cells of cell_m, centred on the
+    # cloud's bounding box; a 2D U-Net with image_widths channels per level; each point reads its cell's
+    # feature and adds its own features in a per-point head of head_widths). The height map shows the height
+    # steps and gaps between touching objects to a convolution (`HeightmapNet`).
+    backbone: str = "dgcnn"
+    grid_cells: int = 96  # heightmap: cells per side (96 x 4 mm = 0.38 m, the workspace and its margins)
+    cell_m: float = 0.004  # heightmap: cell size [m]
+    image_widths: tuple[int, ...] = (32, 64, 128, 256)  # heightmap: U-Net channels per level (halving)
 
     def __post_init__(self) -> None:
+        if self.backbone not in BACKBONES:
+            raise unknown_name("segmentation backbone", self.backbone, list(BACKBONES))
+        if self.backbone == "heightmap" and self.grid_cells % 2 ** (len(self.image_widths) - 1):
+            raise GppError(
+                f"grid_cells ({self.grid_cells}) must be divisible by 2^{len(self.image_widths) - 1} "
+                f"for a U-Net of {len(self.image_widths)} levels"
+            )
         if not 1 <= self.num_slots <= 7:
             raise GppError(
                 f"num_slots must be in 1..7 (exact assignment enumerates K! permutations), "
@@ -56,6 +75,72 @@ class SegmentationConfig:
         if task not in TASK_SLOTS:
             raise unknown_name("task", task, list(TASK_SLOTS))
         return cls(num_slots=TASK_SLOTS[task], threshold=TASK_THRESHOLD[task], task=task, **overrides)
+
+
+def _conv(a: int, b: int, rngs: nnx.Rngs, strides: int = 1) -> nnx.Conv:
+    return nnx.Conv(a, b, (3, 3), strides=strides, padding="SAME", rngs=rngs)
+
+
+class HeightmapNet(nnx.Module):
+    """features of one cloud (N, C) -> logits (N, K + 1) through a top-down height map (ours; backbone
+    "heightmap").
+
+    The points are binned by x, y (feature columns 3-4: metric, centred on the bounding box) into a square
+    grid; each cell holds occupancy, the highest and the mean height of its points. A U-Net (two 3 x 3
+    convolutions per level, stride-2 convolutions down, nearest upsampling and skip connections up) gives
+    every cell a feature; a point takes its cell's feature, its own input features and its depth below the
+    cell's top, and a per-point MLP gives the K + 1 logits. Points outside the grid read its border cells.
+    """
+
+    def __init__(self, config: SegmentationConfig, *, rngs: nnx.Rngs):
+        self.cells = config.grid_cells
+        self.cell = config.cell_m / 0.1  # in the features' 0.1 m units
+        w = config.image_widths
+        self.down = nnx.List(
+            [
+                nnx.List(
+                    [
+                        _conv(3 if i == 0 else w[i - 1], w[i], rngs, 1 if i == 0 else 2),
+                        _conv(w[i], w[i], rngs),
+                    ]
+                )
+                for i in range(len(w))
+            ]
+        )
+        self.up = nnx.List(
+            [
+                nnx.List([_conv(w[i + 1] + w[i], w[i], rngs), _conv(w[i], w[i], rngs)])
+                for i in range(len(w) - 1)
+            ]
+        )
+        self.head = SharedMLP(
+            (w[0] + feature_width(config) + 1, *config.head_widths, config.num_slots + 1),
+            rngs=rngs,
+            last_linear=True,
+        )
+
+    def __call__(self, features: jax.Array) -> jax.Array:
+        g = self.cells
+        xy = features[:, 3:5] / self.cell + g / 2
+        ij = jnp.clip(jnp.floor(xy).astype(jnp.int32), 0, g - 1)
+        flat = ij[:, 0] * g + ij[:, 1]
+        z = features[:, 5]
+        count = jnp.zeros(g * g).at[flat].add(1.0)
+        top = jnp.full(g * g, -jnp.inf).at[flat].max(z)
+        top = jnp.where(count > 0, top, 0.0)
+        mean = jnp.zeros(g * g).at[flat].add(z) / jnp.maximum(count, 1.0)
+        image = jnp.stack([(count > 0).astype(z.dtype), top, mean], axis=-1).reshape(g, g, 3)
+        skips = []
+        x = image
+        for first, second in self.down:
+            x = jax.nn.relu(second(jax.nn.relu(first(x))))
+            skips.append(x)
+        for (first, second), skip in zip(reversed(self.up), reversed(skips[:-1]), strict=True):
+            x = jnp.repeat(jnp.repeat(x, 2, axis=0), 2, axis=1)
+            x = jax.nn.relu(second(jax.nn.relu(first(jnp.concatenate([x, skip], axis=-1)))))
+        cell_feature = x.reshape(g * g, -1)[flat]
+        below_top = (top[flat] - z)[:, None]
+        return self.head(jnp.concatenate([cell_feature, features, below_top], axis=-1))
 
 
 class SegmentationNet(nnx.Module):
@@ -109,7 +194,8 @@ class Segmentation(struct.PyTreeNode):
 
 def init_segmenter(config: SegmentationConfig, seed: int = 0) -> SegmenterParams:
     """Fresh network parameters for config."""
-    graphdef, state = nnx.split(SegmentationNet(config, rngs=nnx.Rngs(seed)))
+    net = HeightmapNet if config.backbone == "heightmap" else SegmentationNet
+    graphdef, state = nnx.split(net(config, rngs=nnx.Rngs(seed)))
     return SegmenterParams(state=state, graphdef=graphdef, config=config)
 
 

@@ -112,6 +112,16 @@ def _augment_object(partial_cloud: jax.Array, gt: jax.Array, key: jax.Array) -> 
     return random_yaw(partial_cloud, centre, key), random_yaw(gt, centre, key)
 
 
+def conv_unroll(model_config: SegmentationConfig) -> bool:
+    """Whether the trainer unrolls its steps for this segmenter: the height-map backbone on the CPU.
+
+    XLA:CPU runs the U-Net's convolutions about 35x slower inside a loop than in straight-line code (measured
+    on the 2-core development CPU, batch 8, image widths 16-128: 10.9 s against 0.31 s per step), so there
+    the steps of a call are unrolled; other backends and the point backbone keep the loop (its matrix
+    products lose nothing in it: 0.42 against 0.35 s per step)."""
+    return model_config.backbone == "heightmap" and jax.default_backend() == "cpu"
+
+
 def _fit(
     train_state: TrainState,
     loss_fn: Callable,
@@ -122,6 +132,7 @@ def _fit(
     progress: str | None,
     validate: Callable | None = None,
     validate_every: int = 10,
+    unroll: bool = False,
 ) -> tuple[TrainState, list[float]]:
     """Run config.steps optimiser steps of loss_fn(state, *batch) over the device arrays (leading axis =
     sample), config.steps_per_call at a time (fewer when config.max_seconds runs out first). Returns the
@@ -129,7 +140,10 @@ def _fit(
 
     With validate (TrainState -> float, lower is better), it is called every validate_every calls and after
     the last, and the state with the lowest value is returned instead of the final one (early stopping by
-    model selection; the schedule still runs to the end)."""
+    model selection; the schedule still runs to the end).
+
+    unroll: unroll each call's steps instead of looping over them (`lax.scan(unroll=...)`), for networks with
+    convolutions on the CPU, where XLA runs a convolution inside a loop 30-40x slower (`conv_unroll`)."""
     num_samples = arrays[0].shape[0]
 
     @partial(jax.jit, static_argnums=2)
@@ -143,7 +157,7 @@ def _fit(
             updates = jax.tree.map(lambda u: -rate * u, updates)
             return TrainState(optax.apply_updates(ts.state, updates), opt_state, key, ts.step + 1), loss
 
-        ts, losses = jax.lax.scan(one_step, ts, None, length=length)
+        ts, losses = jax.lax.scan(one_step, ts, None, length=length, unroll=length if unroll else 1)
         return ts, jnp.mean(losses)
 
     data = tuple(jnp.asarray(a) for a in arrays)
@@ -225,7 +239,14 @@ def train_segmenter(
     )
     start = time.perf_counter()
     ts, history = _fit(
-        ts, loss_fn, tx, (points.astype(np.float32), ids.astype(np.int32)), augment, config, progress
+        ts,
+        loss_fn,
+        tx,
+        (points.astype(np.float32), ids.astype(np.int32)),
+        augment,
+        config,
+        progress,
+        unroll=conv_unroll(model_config),
     )
     return params.replace(state=ts.state), {
         "loss": history,

@@ -1,0 +1,73 @@
+"""The height-map backbone of the segmenter (ours, SegmentationConfig.backbone = "heightmap"): batching, what
+it reads, the config checks, checkpoints and a tiny training run."""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import TINY_SEG, blob_scene
+
+from gpp.errors import GppError
+from gpp.perception.checkpoint import load_checkpoint, save_checkpoint
+from gpp.perception.segmentation import SegmentationConfig, init_segmenter, segment, segment_logits
+from gpp.perception.training import TrainConfig, train_segmenter
+
+TINY_HM = dataclasses.replace(
+    TINY_SEG, backbone="heightmap", grid_cells=16, cell_m=0.02, image_widths=(8, 16)
+)
+
+
+def test_heightmap_segmenter_shapes_and_batching(rng):
+    params = init_segmenter(TINY_HM, seed=1)
+    clouds = np.stack([blob_scene(rng, 128, 3)[0] for _ in range(3)])
+    batched = jax.jit(jax.vmap(segment, in_axes=(None, 0)))(params, jnp.asarray(clouds))
+    assert batched.probs.shape == (3, 128, TINY_HM.num_slots)
+    assert np.all(np.isfinite(np.asarray(batched.probs)))
+    for b in range(3):
+        single = segment(params, jnp.asarray(clouds[b]))
+        np.testing.assert_allclose(batched.probs[b], single.probs, atol=1e-5)
+
+
+def test_heightmap_reads_the_heights_of_other_cells(rng):
+    """A point's logits change when another cell's height changes (the U-Net's context), and points off the
+    grid read its border instead of failing."""
+    params = init_segmenter(TINY_HM, seed=2)
+    cloud, _ = blob_scene(rng, 128, 3)
+    far = np.argmax(np.linalg.norm(cloud[:, :2] - cloud[0, :2], axis=1))
+    raised = cloud.copy()
+    raised[far, 2] += 0.03
+    base = np.asarray(segment_logits(params, jnp.asarray(cloud)))
+    moved = np.asarray(segment_logits(params, jnp.asarray(raised)))
+    assert not np.allclose(base[0], moved[0])
+    wide = cloud.copy()
+    wide[0, :2] += 1.0  # 1 m off: beyond the 0.32 m grid
+    assert np.all(np.isfinite(np.asarray(segment_logits(params, jnp.asarray(wide)))))
+
+
+def test_heightmap_config_checks():
+    with pytest.raises(GppError, match="backbone.*dgcnn.*heightmap"):
+        SegmentationConfig(backbone="unet")
+    with pytest.raises(GppError, match="divisible"):
+        SegmentationConfig(backbone="heightmap", grid_cells=90, image_widths=(8, 16, 32, 64))
+
+
+def test_heightmap_checkpoint_round_trip_and_mismatch(tmp_path, rng):
+    params = init_segmenter(TINY_HM, seed=3)
+    save_checkpoint(tmp_path / "seg", params, dtype="float32")
+    loaded = load_checkpoint(tmp_path / "seg")
+    assert loaded.config == TINY_HM
+    cloud = jnp.asarray(blob_scene(rng, 128, 2)[0])
+    np.testing.assert_allclose(segment_logits(loaded, cloud), segment_logits(params, cloud), atol=1e-6)
+    with pytest.raises(GppError):
+        load_checkpoint(tmp_path / "seg", config=TINY_SEG)
+
+
+def test_heightmap_training_lowers_the_loss(rng):
+    scenes = [blob_scene(rng, TINY_HM.num_points, int(rng.integers(1, 4))) for _ in range(16)]
+    points = np.stack([s[0] for s in scenes])
+    ids = np.stack([s[1] for s in scenes])
+    steps = TrainConfig(steps=60, batch_size=4, steps_per_call=20, warmup_steps=5, learning_rate=3e-3)
+    _, history = train_segmenter(TINY_HM, steps, points, ids, progress=None)
+    assert history["loss"][-1] < 0.8 * history["loss"][0]
