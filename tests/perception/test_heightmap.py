@@ -71,3 +71,12 @@ def test_heightmap_training_lowers_the_loss(rng):
     steps = TrainConfig(steps=60, batch_size=4, steps_per_call=20, warmup_steps=5, learning_rate=3e-3)
     _, history = train_segmenter(TINY_HM, steps, points, ids, progress=None)
     assert history["loss"][-1] < 0.8 * history["loss"][0]
+
+
+def test_resuming_a_point_segmenter_as_a_heightmap_is_refused(tmp_path):
+    """--resume with another backbone names the field (--fresh segmentation is the way to switch)."""
+    from gpp.perception.recipes import _resumed
+
+    save_checkpoint(tmp_path / "w" / "segmentation" / "default", init_segmenter(TINY_SEG), dtype="float32")
+    with pytest.raises(GppError, match="backbone"):
+        _resumed(tmp_path / "w", "segmentation", TINY_HM)
