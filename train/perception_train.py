@@ -50,13 +50,12 @@ def main(args: Args) -> int:
             train_data=dataclasses.replace(recipe.train_data, source=args.source),
             validation_data=dataclasses.replace(recipe.validation_data, source=args.source),
         )
-    if args.segmentation_local_shape:
-        recipe = dataclasses.replace(
-            recipe, segmentation=dataclasses.replace(recipe.segmentation, local_shape=True)
-        )
+    segmentation = {"local_shape": True} if args.segmentation_local_shape else {}
     if args.segmentation_backbone is not None:
+        segmentation["backbone"] = args.segmentation_backbone
+    if segmentation:
         recipe = dataclasses.replace(
-            recipe, segmentation=dataclasses.replace(recipe.segmentation, backbone=args.segmentation_backbone)
+            recipe, segmentation=dataclasses.replace(recipe.segmentation, **segmentation)
         )
     if args.data_time_budget_s is not None:
         recipe = dataclasses.replace(recipe, data_time_budget_s=args.data_time_budget_s)
