@@ -23,8 +23,8 @@ class Args:
     data_dir: Path = Path("data/perception_eval")  # evaluation shards (resumable cache)
     splits: tuple[str, ...] = ("train", "test1", "test2")
     task: str = "packing"  # scene layout and weights
-    segmenter: Path | None = None  # checkpoint directory (default: shipped weights)
-    completer: Path | None = None  # checkpoint directory (default: shipped weights)
+    segmenter: str = "default"  # a shipped set (default: height map; dgcnn: the point network) or a folder
+    completer: str = "default"  # the shipped set (default) or a checkpoint folder
     shards: int = 4  # evaluation shards per split
     scenes_per_shard: int = 8
     workers: int = 1  # data generation processes
@@ -41,7 +41,7 @@ def main(args: Args) -> int:
     from rich.table import Table
 
     from gpp.perception.calibration import plot_reliability
-    from gpp.perception.checkpoint import default_weights, load_checkpoint
+    from gpp.perception.checkpoint import load_checkpoint, perception_weights
     from gpp.perception.data import DataConfig, generate_dataset, load_dataset
     from gpp.perception.evaluate import completion_report, inference_speed, segmentation_report
 
@@ -53,13 +53,13 @@ def main(args: Args) -> int:
         completer = init_completer(CompletionConfig.for_task(args.task))
     else:
         segmenter = load_checkpoint(
-            args.segmenter or default_weights("segmentation", args.task), "segmentation"
+            perception_weights("segmentation", args.segmenter, args.task), "segmentation"
         )
-        completer = load_checkpoint(args.completer or default_weights("completion", args.task), "completion")
+        completer = load_checkpoint(perception_weights("completion", args.completer, args.task), "completion")
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict = {
-        "segmenter": str(args.segmenter or default_weights("segmentation", args.task)),
-        "completer": str(args.completer or default_weights("completion", args.task)),
+        "segmenter": str(perception_weights("segmentation", args.segmenter, args.task)),
+        "completer": str(perception_weights("completion", args.completer, args.task)),
         "splits": {},
     }
     for split in () if args.speed_only else args.splits:

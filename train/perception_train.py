@@ -36,8 +36,9 @@ class Args:
     # the segmenter's input gains k-NN shape features (SegmentationConfig.local_shape); a changed input width
     # trains from scratch: --resume cannot continue a segmenter without them
     segmentation_local_shape: bool = False
-    # the segmenter's backbone (SegmentationConfig.backbone): dgcnn (the shipped one) or heightmap (ours: a
-    # top-down height map through a 2D U-Net); another backbone trains from scratch (as with local_shape)
+    # override the recipe's segmenter backbone (SegmentationConfig.backbone): heightmap (ours: a top-down
+    # height map through a 2D U-Net; the full and cpu recipes' and the shipped one) or dgcnn (the reference's
+    # point network; the shipped "dgcnn" set); another backbone trains from scratch (as with local_shape)
     segmentation_backbone: str | None = None
 
 

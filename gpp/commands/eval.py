@@ -60,6 +60,13 @@ class Args:
     sp_weights: str = "default"
     """Shipped weight set of the sp cost's networks: default (the reference widths) or narrow (ours: a PCN
     encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU)."""
+    segmenter_weights: str = "default"
+    """Segmentation network of --perception full: a shipped set (default: the height-map segmenter; dgcnn:
+    the point network that perceived the committed docs/results columns) or a checkpoint folder."""
+    completer_weights: str = "default"
+    """Completion network of --perception full and gt-seg: the shipped set (default) or a checkpoint folder.
+    Results files name both networks by the digest of their parameters, so other weights never resume or
+    mix with these episodes."""
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds
@@ -130,6 +137,8 @@ def run(args: Args) -> int:
             obstacle_min_certainty=args.obstacle_min_certainty,
             sp_dtype=args.sp_dtype,
             sp_weights=args.sp_weights,
+            segmenter_weights=args.segmenter_weights,
+            completer_weights=args.completer_weights,
         )
         for cost in _names(args.cost, "cost")
         for mode in _names(args.perception, "perception")

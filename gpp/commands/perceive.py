@@ -26,10 +26,11 @@ class Args:
     """Use the cloud's ground-truth ids instead of the segmentation network."""
     task: str | None = None
     """Task whose weights and thresholds to use (default: the scene's task)."""
-    segmenter: Path | None = None
-    """Segmentation checkpoint directory (default: the shipped weights)."""
-    completer: Path | None = None
-    """Completion checkpoint directory (default: the shipped weights)."""
+    segmenter: str = "default"
+    """Segmentation network: a shipped set (default: the height-map segmenter; dgcnn: the point network)
+    or a checkpoint directory."""
+    completer: str = "default"
+    """Completion network: the shipped set (default) or a checkpoint directory."""
     seed: int = 0
     """Seed of the resampling to the networks' input sizes."""
 
@@ -99,7 +100,7 @@ def save_figure(obj, gt_points: np.ndarray | None, path: Path, title: str) -> No
 
 
 def run(args: Args) -> int:
-    from gpp.perception.checkpoint import default_weights, load_checkpoint
+    from gpp.perception.checkpoint import load_checkpoint, perception_weights
     from gpp.perception.pipeline import perceive
     from gpp.perception.segmentation import TASK_THRESHOLD
     from gpp.sensor.ground_truth import ground_truth_cloud
@@ -115,10 +116,10 @@ def run(args: Args) -> int:
         raise unknown_name("task", task, list(TASK_THRESHOLD))
     first = cloud["view"] == 0  # the workspace view (packing adds one into the box, blocks one over the row)
     points, ids = cloud["points"][first], cloud["ids"][first]
-    completer = load_checkpoint(args.completer or default_weights("completion", task), "completion")
+    completer = load_checkpoint(perception_weights("completion", args.completer, task), "completion")
     segmenter = None
     if not args.gt_segmentation:
-        segmenter = load_checkpoint(args.segmenter or default_weights("segmentation", task), "segmentation")
+        segmenter = load_checkpoint(perception_weights("segmentation", args.segmenter, task), "segmentation")
         segmenter = segmenter.replace(
             config=dataclasses.replace(segmenter.config, threshold=TASK_THRESHOLD[task])
         )

@@ -95,6 +95,11 @@ class EpisodeConfig:
     # the "sp" cost's shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the reference
     # widths, or "narrow", ours: 16x fewer operations per grasp point)
     sp_weights: str = "default"
+    # the perception networks that the mode runs (full: both, gt_seg: the completer): a shipped set of
+    # gpp.perception.checkpoint.WEIGHT_SETS ("default"; the segmenter also "dgcnn") or a checkpoint folder.
+    # Results keys name the networks by the digest of their parameters, not by this name (results_config)
+    segmenter_weights: str = "default"
+    completer_weights: str = "default"
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -137,9 +142,27 @@ class EpisodeConfig:
                 out.pop(name)
         out["split"] = f"objects:{self.objects_dir}" if self.objects_dir is not None else self.split
         out.pop("objects_dir")
+        # the networks by what they are: a new default set (or a folder retrained in place) starts its own
+        # configuration instead of resuming episodes perceived with other weights
+        out.pop("segmenter_weights")
+        out.pop("completer_weights")
+        from gpp.perception.checkpoint import weights_digest
+
+        paths = self.perception_weight_paths()
+        if paths:
+            out["perception_weights"] = {kind: weights_digest(path) for kind, path in paths.items()}
         out["task_weight"] = self.goal_weight()
         out["seed"] = int(seed)
         return out
+
+    def perception_weight_paths(self) -> dict[str, Path]:
+        """Checkpoint folder of each perception network the mode runs ({} for gt and gt_seg_no_comp);
+        GppError when a name is neither a shipped set nor a checkpoint folder."""
+        from gpp.perception.checkpoint import perception_weights
+
+        kinds = {"full": ("completion", "segmentation"), "gt_seg": ("completion",)}.get(self.perception, ())
+        names = {"completion": self.completer_weights, "segmentation": self.segmenter_weights}
+        return {kind: perception_weights(kind, names[kind], self.task) for kind in kinds}
 
     def task_config(self) -> Any:
         from gpp.tasks import get_task
@@ -188,13 +211,11 @@ def load_perception(config: EpisodeConfig) -> tuple[Any, Any]:
     the missing file when the shipped weights are not there."""
     if config.perception in ("gt", "gt_seg_no_comp"):
         return None, None
-    from gpp.perception.checkpoint import default_weights, load_checkpoint
+    from gpp.perception.checkpoint import load_checkpoint
     from gpp.perception.segmentation import TASK_THRESHOLD
 
-    needed = ["completion"] + (["segmentation"] if config.perception == "full" else [])
     loaded = {}
-    for kind in needed:
-        path = default_weights(kind, config.task)
+    for kind, path in config.perception_weight_paths().items():
         for name in ("config.json", "params.msgpack"):
             if not (path / name).is_file():
                 raise _missing(

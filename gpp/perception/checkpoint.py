@@ -4,6 +4,7 @@ config.json (the frozen config, the network kind, training metadata), and the sh
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 from collections.abc import Callable
 from pathlib import Path
@@ -14,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import nnx, serialization
 
-from gpp.errors import GppError
+from gpp.errors import GppError, unknown_name
 from gpp.perception.completion import CompleterParams, CompletionConfig, complete, init_completer
 from gpp.perception.segmentation import SegmentationConfig, SegmenterParams, init_segmenter, segment
 
@@ -149,6 +150,46 @@ def default_weights(kind: str, task: str = "packing") -> Path:
     """Shipped weights directory of kind for a task: assets/weights/<kind>/<task>, else .../<kind>/default."""
     task_dir = WEIGHTS_DIR / kind / task
     return task_dir if (task_dir / "config.json").is_file() else WEIGHTS_DIR / kind / "default"
+
+
+# Shipped weight sets per network kind (assets/weights/<kind>/<name>/). "default" is what every command uses
+# unless told otherwise. "dgcnn" is the point-network segmenter (BoNet-style slots on a DGCNN backbone) that
+# was the default until the eighteenth session, when the height-map segmenter replaced it; every episode
+# column committed under docs/results was perceived with it.
+WEIGHT_SETS = {"segmentation": ("default", "dgcnn"), "completion": ("default",)}
+
+
+def perception_weights(kind: str, weights: str = "default", task: str = "packing") -> Path:
+    """Checkpoint directory of a perception network: weights is a shipped set of WEIGHT_SETS[kind]
+    ("default": default_weights(kind, task)) or the path of a checkpoint directory (config.json and
+    params.msgpack, e.g. written by train/perception_train.py). GppError names the valid sets otherwise."""
+    if kind not in WEIGHT_SETS:
+        raise unknown_name("perception network kind", kind, list(WEIGHT_SETS))
+    if weights == "default":
+        return default_weights(kind, task)
+    if weights in WEIGHT_SETS[kind]:
+        return WEIGHTS_DIR / kind / weights
+    path = Path(weights)
+    if (path / "config.json").is_file():
+        return path
+    raise GppError(
+        f"{kind} weights {weights!r} are neither a shipped set ({', '.join(WEIGHT_SETS[kind])}) nor a "
+        f"checkpoint directory ({path / 'config.json'} is missing)"
+    )
+
+
+def weights_digest(path: str | Path) -> str:
+    """The first 12 hex digits of the SHA-256 of a checkpoint's params.msgpack: what names the networks in
+    results keys, so that runs with other weights never resume (or mix with) each other's episodes. Read
+    anew on every call (a few ms for the shipped weights): a file retrained in place gets its new digest."""
+    params_file = Path(path) / "params.msgpack"
+    if not params_file.is_file():
+        raise GppError(f"checkpoint params not found: {params_file}")
+    digest = hashlib.sha256()
+    with open(params_file, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()[:12]
 
 
 def load_segmenter(

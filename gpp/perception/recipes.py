@@ -84,7 +84,9 @@ def _full() -> Recipe:
     data = DataConfig(source="sim", split="train", task="packing", num_shards=256, scenes_per_shard=8)
     return Recipe(
         name="full",
-        segmentation=SegmentationConfig.for_task("packing"),
+        # the height map (ours): 0.848 test1 IoU against the DGCNN's 0.716 (docs/perception.md, eighteenth
+        # session); --segmentation-backbone dgcnn trains the point network of the reference instead
+        segmentation=SegmentationConfig.for_task("packing", backbone="heightmap"),
         completion=CompletionConfig.for_task("packing"),
         train_data=data,
         validation_data=dataclasses.replace(data, num_shards=16, seed=1),
@@ -107,7 +109,8 @@ def _cpu() -> Recipe:
             edge2_width=32,
             global_width=256,
             head_widths=(128, 64),
-            image_widths=(16, 32, 64, 128),  # with --segmentation-backbone heightmap
+            backbone="heightmap",  # as the full recipe; the DGCNN widths above: --segmentation-backbone dgcnn
+            image_widths=(16, 32, 64, 128),
         ),
         completion=CompletionConfig.for_task("packing"),
         train_data=data,

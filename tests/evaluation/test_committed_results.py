@@ -4,6 +4,7 @@ the current results reader, and each holds the episodes the docs say it holds.""
 from pathlib import Path
 
 from gpp.evaluation.results import complete_records, config_key, read_records
+from gpp.perception.checkpoint import perception_weights, weights_digest
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 
@@ -22,6 +23,10 @@ EPISODES = {
 def test_committed_result_files_load_with_complete_episodes():
     files = sorted(RESULTS.glob("*.jsonl"))
     assert files, f"no result files under {RESULTS}"
+    weights = {
+        "completion": weights_digest(perception_weights("completion")),
+        "segmentation": weights_digest(perception_weights("segmentation", "dgcnn")),
+    }
     counts = {}
     for path in files:
         episodes, steps = complete_records(read_records(path)[0])
@@ -35,5 +40,21 @@ def test_committed_result_files_load_with_complete_episodes():
         if "sp_weights" in config:  # a non-default SP weight set is named too (gpp eval writes it unnamed)
             name += f"_{config['sp_weights']}"
         assert path.name == f"{name}.jsonl"
+        # every committed column was perceived with the shipped completer and the "dgcnn" segmenter set (the
+        # default until the eighteenth session), so `gpp eval --segmenter-weights dgcnn` resumes it
+        assert config["perception_weights"] == weights, path.name
         counts[path.name] = len(episodes)
     assert {name: counts.get(name) for name in EPISODES} == EPISODES
+
+
+def test_committed_step_column_resumes_with_the_dgcnn_segmenter():
+    """The gpp eval command that docs/episodes.md gives for the packing Step column, with
+    --segmenter-weights dgcnn, keys its episodes exactly as the committed file does (so it resumes it)."""
+    from gpp.evaluation.episodes import EpisodeConfig
+
+    episodes, _ = complete_records(read_records(RESULTS / "packing_test1_step_full.jsonl")[0])
+    command = dict(task="packing", cost="step", perception="full", split="test1", iterations=5)
+    command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
+    dgcnn = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
+    assert config_key(dgcnn) == config_key(episodes[0]["config"])
+    assert config_key(EpisodeConfig(**command).results_config(0)) != config_key(episodes[0]["config"])

@@ -100,6 +100,38 @@ def test_results_config_names_the_configuration_and_seed():
         ep.EpisodeConfig(sp_weights="wide")
 
 
+def test_results_key_names_the_perception_networks_by_their_parameters(tmp_path):
+    from gpp.perception.checkpoint import perception_weights, save_checkpoint, weights_digest
+    from gpp.perception.recipes import get_recipe
+    from gpp.perception.segmentation import init_segmenter
+
+    tiny = get_recipe("tiny").segmentation  # 256 points
+
+    assert "perception_weights" not in ep.EpisodeConfig(perception="gt").results_config(0)
+    assert "perception_weights" not in ep.EpisodeConfig(perception="gt-seg-no-comp").results_config(0)
+    gt_seg = ep.EpisodeConfig(perception="gt-seg").results_config(0)["perception_weights"]
+    assert gt_seg == {"completion": weights_digest(perception_weights("completion"))}
+    full = ep.EpisodeConfig(perception="full").results_config(0)
+    assert set(full["perception_weights"]) == {"completion", "segmentation"}
+    assert "segmenter_weights" not in full and "completer_weights" not in full
+    # another shipped set, or a folder of one's own, is another configuration (never resumes these episodes)
+    dgcnn = ep.EpisodeConfig(perception="full", segmenter_weights="dgcnn").results_config(0)
+    assert dgcnn["perception_weights"]["segmentation"] != full["perception_weights"]["segmentation"]
+    assert dgcnn["perception_weights"]["completion"] == full["perception_weights"]["completion"]
+    mine = tmp_path / "seg"
+    save_checkpoint(mine, init_segmenter(tiny))
+    config = ep.EpisodeConfig(perception="full", segmenter_weights=str(mine))
+    first = config.results_config(0)["perception_weights"]["segmentation"]
+    assert first == weights_digest(mine) != full["perception_weights"]["segmentation"]
+    assert ep.load_perception(config)[1].config.num_points == 256
+    save_checkpoint(mine, init_segmenter(tiny, seed=1))  # retrained in place: a new key
+    assert config.results_config(0)["perception_weights"]["segmentation"] != first
+    with pytest.raises(GppError, match="default, dgcnn"):
+        ep.EpisodeConfig(perception="full", segmenter_weights="wide").results_config(0)
+    with pytest.raises(GppError, match="neither a shipped set"):
+        ep.load_perception(ep.EpisodeConfig(perception="gt-seg", completer_weights=str(tmp_path / "none")))
+
+
 def test_episode_seeds_depend_on_seed_and_index_only():
     seeds = [ep.episode_seed(0, i) for i in range(50)]
     assert len(set(seeds)) == 50
