@@ -78,7 +78,7 @@ def fit_temperature(logits: np.ndarray, correct: np.ndarray) -> float:
     def loss(log_t: float) -> float:
         return binary_nll(segmentation_certainty(logits, float(np.exp(log_t))), correct)
 
-    return float(np.exp(_golden_section(loss, np.log(0.05), np.log(20.0))))
+    return float(np.exp(golden_section(loss, np.log(0.05), np.log(20.0))))
 
 
 def fit_platt(logits: np.ndarray, label: np.ndarray, iterations: int = 200) -> tuple[float, float]:
@@ -98,7 +98,7 @@ def fit_platt(logits: np.ndarray, label: np.ndarray, iterations: int = 200) -> t
     return float(w[0]), float(w[1])
 
 
-def _golden_section(f, lo: float, hi: float, iterations: int = 60) -> float:
+def golden_section(f, lo: float, hi: float, iterations: int = 60) -> float:
     ratio = (np.sqrt(5.0) - 1.0) / 2.0
     a, b = lo, hi
     c, d = b - ratio * (b - a), a + ratio * (b - a)

@@ -94,7 +94,8 @@ def load_checkpoint(
     if expected_kind is not None and kind != expected_kind:
         raise GppError(f"{path / 'config.json'} holds a {kind} network, expected {expected_kind}")
     if config is not None:
-        calibration = {"temperature", "calibration_scale", "calibration_bias"}
+        # inference settings, not the architecture: a checkpoint resumes under other ones
+        calibration = {"temperature", "calibration_scale", "calibration_bias", "symmetries"}
         a, b = _config_to_json(stored), _config_to_json(config)
         diff = sorted(k for k in a if k not in calibration and a[k] != b.get(k))
         if diff:

@@ -10,49 +10,68 @@ import numpy as np
 
 from gpp.perception.calibration import (
     auroc,
+    binary_nll,
     expected_calibration_error,
     fit_platt,
     fit_temperature,
-    segmentation_certainty,
+    golden_section,
 )
 from gpp.perception.completion import CompleterParams, complete_raw, mirrored_baseline
 from gpp.perception.metrics import completion_scores, score_segmentation
-from gpp.perception.segmentation import SegmenterParams, segment_logits
+from gpp.perception.segmentation import SegmenterParams, matched_average, symmetry_logits
 from gpp.perception.training import batched_apply
 
-_segment_logits_batch = jax.jit(jax.vmap(segment_logits, in_axes=(None, 0)))
+_symmetry_logits_batch = jax.jit(jax.vmap(symmetry_logits, in_axes=(None, 0)))
+_matched_average_batch = jax.jit(jax.vmap(matched_average, in_axes=(0, None)))
 _complete_raw_batch = jax.jit(jax.vmap(complete_raw, in_axes=(None, 0)))
 
 
 def segmentation_logits(params: SegmenterParams, points: np.ndarray, batch_size: int = 64) -> np.ndarray:
-    """Raw logits (S, N, K + 1) of scene clouds points (S, N, 3) world [m]."""
-    return np.concatenate(batched_apply(_segment_logits_batch, params, points, batch_size))
+    """Raw logits (S, R, N, K + 1) of scene clouds points (S, N, 3) world [m] under each of their R =
+    config.symmetries grid symmetries (R = 1: the clouds as they are)."""
+    return np.concatenate(batched_apply(_symmetry_logits_batch, params, points, batch_size))
 
 
-def segmentation_report(
-    params: SegmenterParams, points: np.ndarray, gt_ids: np.ndarray, logits: np.ndarray | None = None
-) -> tuple[dict, dict]:
-    """Metrics of the segmenter on scenes points (S, N, 3) with gt ids (S, N).
+def segmentation_probabilities(logits: np.ndarray, temperature: float, batch_size: int = 64) -> np.ndarray:
+    """Probabilities (S, N, K + 1) from logits (S, R, N, K + 1) (or (S, N, K + 1), one view) at temperature
+    (`gpp.perception.segmentation.matched_average`: slots of the R views matched, then averaged)."""
+    stack = logits if logits.ndim == 4 else logits[:, None]
+    parts = []
+    for start in range(0, len(stack), batch_size):
+        parts.append(np.asarray(_matched_average_batch(stack[start : start + batch_size], temperature)))
+    return np.concatenate(parts) if parts else np.zeros((0, *stack.shape[2:]), np.float32)
 
-    Returns (metrics, arrays): metrics has mean_iou (over ground-truth objects, Hungarian-matched; unmatched
-    objects count 0), found_fraction (objects with IoU >= 0.5), ece and auroc of U for predicting that the
-    point's argmax slot is its object's matched slot, point_accuracy, counts; arrays has certainty and
-    correct (all points), logits (S, N, K + 1).
-    """
-    if logits is None:
-        logits = segmentation_logits(params, points)
-    certainty = segmentation_certainty(logits, params.config.temperature)
-    z = logits / params.config.temperature
-    probs = np.exp(z - z.max(-1, keepdims=True))
-    probs = (probs / probs.sum(-1, keepdims=True))[..., :-1]
-    labels = np.where(certainty >= params.config.threshold, probs.argmax(-1), -1)
+
+def _scores(probs: np.ndarray, threshold: float, gt_ids: np.ndarray):
+    """(certainty, labels, per-object IoU, per-point correctness) of probabilities (S, N, K + 1)."""
+    probs = probs[..., :-1]
+    certainty = probs.max(-1)
+    labels = np.where(certainty >= threshold, probs.argmax(-1), -1)
     ious, correct = [], []
-    for s in range(len(points)):
+    for s in range(len(probs)):
         score = score_segmentation(probs[s], labels[s], gt_ids[s])
         ious.append(score.iou)
         correct.append(score.point_correct)
     iou = np.concatenate(ious) if ious else np.zeros(0)
     correct_all = np.concatenate(correct) if correct else np.zeros(0, bool)
+    return certainty, labels, iou, correct_all
+
+
+def segmentation_report(
+    params: SegmenterParams, points: np.ndarray, gt_ids: np.ndarray, logits: np.ndarray | None = None
+) -> tuple[dict, dict]:
+    """Metrics of the segmenter on scenes points (S, N, 3) with gt ids (S, N), through the probabilities that
+    `segment` gives (with config.symmetries > 1, averaged over the clouds' grid symmetries).
+
+    Returns (metrics, arrays): metrics has mean_iou (over ground-truth objects, Hungarian-matched; unmatched
+    objects count 0), found_fraction (objects with IoU >= 0.5), ece and auroc of U for predicting that the
+    point's argmax slot is its object's matched slot, point_accuracy, counts; arrays has certainty and
+    correct (all points), logits (S, R, N, K + 1; `segmentation_logits`).
+    """
+    if logits is None:
+        logits = segmentation_logits(params, points)
+    probs = segmentation_probabilities(logits, params.config.temperature)
+    certainty, labels, iou, correct_all = _scores(probs, params.config.threshold, gt_ids)
     metrics = {
         "scenes": len(points),
         "objects": len(iou),
@@ -67,10 +86,23 @@ def segmentation_report(
 
 
 def calibrate_segmenter(params: SegmenterParams, points: np.ndarray, gt_ids: np.ndarray) -> SegmenterParams:
-    """Fit the logit temperature on held-out scenes (binary NLL of U against correctness)."""
+    """Fit the logit temperature on held-out scenes (binary NLL of U against correctness). With one view
+    the argmax, hence correctness, does not depend on T (`fit_temperature`); with config.symmetries > 1
+    the matched average does, so each T of the golden-section search on log T in [log 0.05, log 20]
+    scores the averaged probabilities anew."""
     base = params.replace(config=dataclasses.replace(params.config, temperature=1.0))
     _, arrays = segmentation_report(base, points, gt_ids)
-    temperature = fit_temperature(arrays["logits"].reshape(-1, arrays["logits"].shape[-1]), arrays["correct"])
+    logits = arrays["logits"]
+    if logits.shape[1] == 1:
+        temperature = fit_temperature(logits.reshape(-1, logits.shape[-1]), arrays["correct"])
+    else:
+
+        def loss(log_t: float) -> float:
+            probs = segmentation_probabilities(logits, float(np.exp(log_t)))
+            certainty, _, _, correct = _scores(probs, params.config.threshold, gt_ids)
+            return binary_nll(certainty.ravel(), correct)
+
+        temperature = float(np.exp(golden_section(loss, np.log(0.05), np.log(20.0), iterations=30)))
     return params.replace(config=dataclasses.replace(params.config, temperature=temperature))
 
 

@@ -86,7 +86,8 @@ def _full() -> Recipe:
         name="full",
         # the height map (ours): 0.848 test1 IoU against the DGCNN's 0.716 (docs/perception.md, eighteenth
         # session); --segmentation-backbone dgcnn trains the point network of the reference instead
-        segmentation=SegmentationConfig.for_task("packing", backbone="heightmap"),
+        # with the 8 grid symmetries at test time (0.848 -> 0.897)
+        segmentation=SegmentationConfig.for_task("packing", backbone="heightmap", symmetries=8),
         completion=CompletionConfig.for_task("packing"),
         train_data=data,
         validation_data=dataclasses.replace(data, num_shards=16, seed=1),
@@ -110,6 +111,7 @@ def _cpu() -> Recipe:
             global_width=256,
             head_widths=(128, 64),
             backbone="heightmap",  # as the full recipe; the DGCNN widths above: --segmentation-backbone dgcnn
+            symmetries=8,
             image_widths=(16, 32, 64, 128),
         ),
         completion=CompletionConfig.for_task("packing"),

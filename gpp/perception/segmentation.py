@@ -26,6 +26,9 @@ from gpp.perception.pointnet import EdgeConv, SharedMLP, knn_indices
 TASK_SLOTS = {"packing": 6, "canonical": 6, "bottles": 4, "blocks": 6}
 TASK_THRESHOLD = {"packing": 0.60, "canonical": 0.60, "bottles": 0.75, "blocks": 0.80}
 BACKBONES = ("dgcnn", "heightmap")
+SYMMETRIES = (1, 4, 8)  # SegmentationConfig.symmetries: none, quarter turns, quarter turns and mirror images
+# (quarter turns, mirrored) of each symmetry of the square about the cloud's box centre, in the order used
+_GRID_SYMMETRIES = tuple((turns, mirror) for mirror in (False, True) for turns in range(4))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +57,12 @@ class SegmentationConfig:
     grid_cells: int = 96  # heightmap: cells per side (96 x 4 mm = 0.38 m, the workspace and its margins)
     cell_m: float = 0.004  # heightmap: cell size [m]
     image_widths: tuple[int, ...] = (32, 64, 128, 256)  # heightmap: U-Net channels per level (halving)
+    # Ours: test-time augmentation over the symmetries of the square grid about the cloud's box centre (1:
+    # none, 4: quarter turns, 8: quarter turns and their mirror images). Each transformed cloud's slots are
+    # matched to the untransformed cloud's by the exact assignment on soft overlaps and the probabilities
+    # averaged (`segment_probabilities`); the temperature is fitted with the same averaging. The box's
+    # turns and mirror images map the height map's cells onto cells, so no resampling is involved.
+    symmetries: int = 1
 
     def __post_init__(self) -> None:
         if self.backbone not in BACKBONES:
@@ -63,6 +72,9 @@ class SegmentationConfig:
                 f"grid_cells ({self.grid_cells}) must be divisible by 2^{len(self.image_widths) - 1} "
                 f"for a U-Net of {len(self.image_widths)} levels"
             )
+        if self.symmetries not in SYMMETRIES:
+            valid = [str(n) for n in SYMMETRIES]
+            raise unknown_name("number of test-time symmetries", str(self.symmetries), valid)
         if not 1 <= self.num_slots <= 7:
             raise GppError(
                 f"num_slots must be in 1..7 (exact assignment enumerates K! permutations), "
@@ -258,13 +270,57 @@ def segment_logits(params: SegmenterParams, cloud: jax.Array) -> jax.Array:
     return nnx.merge(params.graphdef, params.state)(scene_features(cloud, params.config))
 
 
+def grid_symmetry(cloud: jax.Array, turns: int, mirror: bool) -> jax.Array:
+    """cloud (N, 3) mirrored in x (if mirror), then turned by turns quarter turns about z, both about the
+    centre of its x, y bounding box (which stays put, so the height map's cells map onto cells)."""
+    lo, hi = jnp.min(cloud[:, :2], axis=0), jnp.max(cloud[:, :2], axis=0)
+    centre = 0.5 * (lo + hi)
+    x, y = cloud[:, 0] - centre[0], cloud[:, 1] - centre[1]
+    if mirror:
+        x = -x
+    for _ in range(turns % 4):
+        x, y = -y, x
+    return jnp.stack([x + centre[0], y + centre[1], cloud[:, 2]], axis=-1)
+
+
+def symmetry_logits(params: SegmenterParams, cloud: jax.Array) -> jax.Array:
+    """Raw logits (R, N, K + 1) of the cloud under each of its R = config.symmetries grid symmetries (the
+    first is the identity)."""
+    clouds = jnp.stack([grid_symmetry(cloud, t, m) for t, m in _GRID_SYMMETRIES[: params.config.symmetries]])
+    return jax.vmap(segment_logits, in_axes=(None, 0))(params, clouds)
+
+
+def matched_average(logits: jax.Array, temperature: jax.Array | float) -> jax.Array:
+    """Probabilities (N, K + 1) from the logits (R, N, K + 1) of R views of one cloud: softmax(logits / T)
+    of each, its K object slots permuted to best overlap the first view's (exact, over all K!
+    assignments, by the summed inner products of the slots' point probabilities), then the mean over
+    views. R = 1 is the plain softmax."""
+    probs = jax.nn.softmax(logits / temperature, axis=-1)
+    if probs.shape[0] == 1:
+        return probs[0]
+    k = probs.shape[-1] - 1
+    perms = jnp.asarray(_permutations(k))  # (K!, K); row 0 is the identity
+
+    def matched(view: jax.Array) -> jax.Array:
+        overlap = probs[0, :, :k].T @ view[:, :k]  # (slot of view 0, slot of this view)
+        best = perms[jnp.argmax(jnp.sum(overlap[jnp.arange(k)[None, :], perms], axis=-1))]
+        return jnp.concatenate([view[:, best], view[:, k:]], axis=-1)
+
+    return jnp.mean(jax.vmap(matched)(probs), axis=0)
+
+
+def segment_probabilities(params: SegmenterParams, cloud: jax.Array) -> jax.Array:
+    """Calibrated probabilities (N, K + 1) of one cloud over the K slots and background (with
+    config.symmetries > 1: averaged over the cloud's grid symmetries, `matched_average`)."""
+    return matched_average(symmetry_logits(params, cloud), params.config.temperature)
+
+
 def segment(params: SegmenterParams, cloud: jax.Array) -> Segmentation:
     """Segment one scene cloud (N, 3) world frame [m] (N = config.num_points for the trained density).
 
     Pure in params and cloud: `jax.vmap(segment, in_axes=(None, 0))` segments a batch of scenes.
     """
-    logits = segment_logits(params, cloud) / params.config.temperature
-    probs = jax.nn.softmax(logits, axis=-1)[:, :-1]
+    probs = segment_probabilities(params, cloud)[:, :-1]
     certainty = jnp.max(probs, axis=-1)
     labels = jnp.where(certainty >= params.config.threshold, jnp.argmax(probs, axis=-1), -1)
     return Segmentation(probs=probs, labels=labels.astype(jnp.int32), certainty=certainty)

@@ -16,10 +16,10 @@ import optax
 
 from gpp.errors import GppError
 from gpp.perception.calibration import (
-    _golden_section,
     auroc,
     binary_nll,
     expected_calibration_error,
+    golden_section,
 )
 from gpp.perception.success import (
     SuccessConfig,
@@ -145,7 +145,7 @@ def fit_temperature(logits: np.ndarray, labels: np.ndarray) -> float:
     if len(logits) == 0:
         raise GppError("temperature calibration needs held-out samples")
     return float(
-        np.exp(_golden_section(lambda t: binary_nll(probabilities(logits, np.exp(t)), labels), -3.0, 3.0))
+        np.exp(golden_section(lambda t: binary_nll(probabilities(logits, np.exp(t)), labels), -3.0, 3.0))
     )
 
 

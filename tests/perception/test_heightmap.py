@@ -80,3 +80,66 @@ def test_resuming_a_point_segmenter_as_a_heightmap_is_refused(tmp_path):
     save_checkpoint(tmp_path / "w" / "segmentation" / "default", init_segmenter(TINY_SEG), dtype="float32")
     with pytest.raises(GppError, match="backbone"):
         _resumed(tmp_path / "w", "segmentation", TINY_HM)
+
+
+# ------------------------------------------------------------------ test-time symmetries (config.symmetries)
+
+
+def _cells(cloud: np.ndarray, config: SegmentationConfig) -> np.ndarray:
+    """(N, 2) height-map cell of each point, as HeightmapNet bins them."""
+    from gpp.perception.segmentation import scene_features
+
+    xy = np.asarray(scene_features(jnp.asarray(cloud), config))[:, 3:5] / (config.cell_m / 0.1)
+    return np.floor(xy + config.grid_cells / 2).astype(int)
+
+
+def test_grid_symmetries_map_height_map_cells_onto_cells(rng):
+    from gpp.perception.segmentation import grid_symmetry
+
+    cloud, _ = blob_scene(rng, 128, 3)
+    g = TINY_HM.grid_cells
+    i, j = _cells(cloud, TINY_HM).T
+    turned = np.asarray(grid_symmetry(jnp.asarray(cloud), 1, False))
+    np.testing.assert_array_equal(_cells(turned, TINY_HM), np.stack([g - 1 - j, i], axis=1))
+    mirrored = np.asarray(grid_symmetry(jnp.asarray(cloud), 0, True))
+    np.testing.assert_array_equal(_cells(mirrored, TINY_HM), np.stack([g - 1 - i, j], axis=1))
+    np.testing.assert_allclose(np.asarray(grid_symmetry(jnp.asarray(cloud), 4, False)), cloud, atol=1e-6)
+    np.testing.assert_allclose(turned[:, 2], cloud[:, 2])  # heights unchanged
+
+
+def test_matched_average_undoes_slot_permutations(rng):
+    """Views whose slots are permutations of the first view's average back to the first view exactly."""
+    from gpp.perception.segmentation import matched_average
+
+    k = 4
+    logits = rng.normal(size=(64, k + 1)).astype(np.float32) * 3.0
+    views = [logits]
+    for _ in range(3):
+        perm = rng.permutation(k)
+        views.append(np.concatenate([logits[:, perm], logits[:, k:]], axis=1))
+    averaged = np.asarray(matched_average(jnp.asarray(np.stack(views)), 0.7))
+    single = np.asarray(matched_average(jnp.asarray(logits[None]), 0.7))
+    np.testing.assert_allclose(averaged, single, atol=1e-6)
+    np.testing.assert_allclose(single, np.asarray(jax.nn.softmax(logits / 0.7, axis=-1)), atol=1e-6)
+
+
+def test_symmetries_batching_calibration_and_config(rng):
+    from gpp.perception.evaluate import calibrate_segmenter, segmentation_report
+
+    config = dataclasses.replace(TINY_HM, symmetries=8)
+    params = init_segmenter(config, seed=3)
+    clouds = np.stack([blob_scene(rng, 128, 3)[0] for _ in range(3)])
+    ids = np.stack([blob_scene(np.random.default_rng(s), 128, 3)[1] for s in range(3)])
+    batched = jax.jit(jax.vmap(segment, in_axes=(None, 0)))(params, jnp.asarray(clouds))
+    for b in range(3):
+        np.testing.assert_allclose(batched.probs[b], segment(params, jnp.asarray(clouds[b])).probs, atol=1e-5)
+    # the average differs from one view, and the report scores what segment gives
+    plain = segment(params.replace(config=TINY_HM), jnp.asarray(clouds[0]))
+    assert np.abs(np.asarray(plain.probs) - np.asarray(batched.probs[0])).max() > 1e-4
+    metrics, arrays = segmentation_report(params, clouds, ids)
+    assert arrays["logits"].shape == (3, 8, 128, config.num_slots + 1)
+    np.testing.assert_allclose(arrays["certainty"], np.asarray(batched.certainty).ravel(), atol=1e-5)
+    calibrated = calibrate_segmenter(params, clouds, ids)
+    assert 0.05 <= calibrated.config.temperature <= 20.0 and calibrated.config.symmetries == 8
+    with pytest.raises(GppError, match="1, 4, 8"):
+        dataclasses.replace(TINY_HM, symmetries=3)
