@@ -65,8 +65,8 @@ class Args:
     the point network that perceived the committed docs/results columns) or a checkpoint folder."""
     completer_weights: str = "default"
     """Completion network of --perception full and gt-seg: the shipped set (default) or a checkpoint folder.
-    Results files name both networks by the digest of their parameters, so other weights never resume or
-    mix with these episodes."""
+    Results files name both networks by the digest of their config and parameters, so other weights never
+    resume or mix with these episodes."""
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds

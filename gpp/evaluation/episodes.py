@@ -97,7 +97,8 @@ class EpisodeConfig:
     sp_weights: str = "default"
     # the perception networks that the mode runs (full: both, gt_seg: the completer): a shipped set of
     # gpp.perception.checkpoint.WEIGHT_SETS ("default"; the segmenter also "dgcnn") or a checkpoint folder.
-    # Results keys name the networks by the digest of their parameters, not by this name (results_config)
+    # Results keys name the networks by the digest of their config and parameters, not by this name
+    # (results_config)
     segmenter_weights: str = "default"
     completer_weights: str = "default"
 

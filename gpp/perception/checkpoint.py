@@ -180,13 +180,20 @@ def perception_weights(kind: str, weights: str = "default", task: str = "packing
 
 
 def weights_digest(path: str | Path) -> str:
-    """The first 12 hex digits of the SHA-256 of a checkpoint's params.msgpack: what names the networks in
-    results keys, so that runs with other weights never resume (or mix with) each other's episodes. Read
-    anew on every call (a few ms for the shipped weights): a file retrained in place gets its new digest."""
-    params_file = Path(path) / "params.msgpack"
+    """The first 12 hex digits of the SHA-256 of a checkpoint's network config (config.json's "config":
+    architecture and inference settings such as the temperature and symmetries, not the training metadata)
+    and its params.msgpack: what names the networks in results keys, so that runs with other weights or
+    settings never resume (or mix with) each other's episodes. Read anew on every call (a few ms for the
+    shipped weights): a checkpoint rewritten in place gets its new digest."""
+    path = Path(path)
+    params_file = path / "params.msgpack"
     if not params_file.is_file():
         raise GppError(f"checkpoint params not found: {params_file}")
-    digest = hashlib.sha256()
+    try:
+        config = json.loads((path / "config.json").read_text())["config"]
+    except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
+        raise GppError(f"cannot read the network config of {path / 'config.json'}: {error!r}") from error
+    digest = hashlib.sha256(json.dumps(config, sort_keys=True, separators=(",", ":")).encode())
     with open(params_file, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)

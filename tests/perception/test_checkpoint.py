@@ -63,3 +63,22 @@ def test_corrupt_files_are_refused(tmp_path):
     (tmp_path / "comp" / "config.json").write_text("{not json")
     with pytest.raises(GppError, match="malformed checkpoint config"):
         load_completer(tmp_path / "comp")
+
+
+def test_weights_digest_names_parameters_and_inference_settings_not_metadata(tmp_path):
+    from gpp.perception.checkpoint import weights_digest
+
+    path = save_checkpoint(tmp_path / "seg", init_segmenter(TINY_SEG), {"note": "a"})
+    first = weights_digest(path)
+    document = json.loads((path / "config.json").read_text())
+    document["metadata"]["note"] = "b"  # training notes do not change what the network computes
+    (path / "config.json").write_text(json.dumps(document))
+    assert weights_digest(path) == first
+    document["config"]["temperature"] = 0.5  # the calibration does
+    (path / "config.json").write_text(json.dumps(document))
+    assert weights_digest(path) != first
+    save_checkpoint(path, init_segmenter(TINY_SEG, seed=1), {"note": "a"})  # and so do the parameters
+    assert weights_digest(path) != first
+    (path / "params.msgpack").unlink()
+    with pytest.raises(GppError, match="params not found"):
+        weights_digest(path)
