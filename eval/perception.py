@@ -45,6 +45,8 @@ def main(args: Args) -> int:
     from gpp.perception.data import DataConfig, generate_dataset, load_dataset
     from gpp.perception.evaluate import completion_report, inference_speed, segmentation_report
 
+    segmenter_path = perception_weights("segmentation", args.segmenter, args.task)
+    completer_path = perception_weights("completion", args.completer, args.task)
     if args.random_weights:
         from gpp.perception.completion import CompletionConfig, init_completer
         from gpp.perception.segmentation import SegmentationConfig, init_segmenter
@@ -52,14 +54,12 @@ def main(args: Args) -> int:
         segmenter = init_segmenter(SegmentationConfig.for_task(args.task))
         completer = init_completer(CompletionConfig.for_task(args.task))
     else:
-        segmenter = load_checkpoint(
-            perception_weights("segmentation", args.segmenter, args.task), "segmentation"
-        )
-        completer = load_checkpoint(perception_weights("completion", args.completer, args.task), "completion")
+        segmenter = load_checkpoint(segmenter_path, "segmentation")
+        completer = load_checkpoint(completer_path, "completion")
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict = {
-        "segmenter": str(perception_weights("segmentation", args.segmenter, args.task)),
-        "completer": str(perception_weights("completion", args.completer, args.task)),
+        "segmenter": str(segmenter_path),
+        "completer": str(completer_path),
         "splits": {},
     }
     for split in () if args.speed_only else args.splits:

@@ -422,7 +422,7 @@ def run_episodes(
     if only is not None and any(not 0 <= e < episodes for e in wanted):
         raise GppError(f"episode indices {list(wanted)} must lie in [0, {episodes})")
     todo = [e for e in wanted if not log.is_done(key, e)]
-    runner = _Runner(config, seed, options, log, on_episode) if todo else None
+    runner = _Runner(config, seed, options, log, on_episode, key) if todo else None
     progress = _Progress(options.show_progress, len(wanted), config)
     wanted_set = set(wanted)
     for record in log.episodes(key):  # a resumed run counts the episodes it skips in its success rates
@@ -501,13 +501,15 @@ class _Runner:
         options: RunOptions,
         log: ResultsLog,
         on_episode: EpisodeCallback | None,
+        key: dict[str, Any] | None = None,
     ) -> None:
+        """key: config.results_config(seed) when the caller has it (it hashes the perception weights)."""
         from gpp.sensor.camera import CameraConfig
         from gpp.tasks import get_task
 
         self.config, self.seed, self.options, self.log = config, seed, options, log
         self.on_episode = on_episode
-        self.key = config.results_config(seed)
+        self.key = key if key is not None else config.results_config(seed)
         self.task = get_task(config.task)
         self.task_config = self.task.default_config()
         self.planner = config.planner_config()

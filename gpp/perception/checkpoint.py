@@ -94,10 +94,10 @@ def load_checkpoint(
     if expected_kind is not None and kind != expected_kind:
         raise GppError(f"{path / 'config.json'} holds a {kind} network, expected {expected_kind}")
     if config is not None:
-        # inference settings, not the architecture: a checkpoint resumes under other ones
-        calibration = {"temperature", "calibration_scale", "calibration_bias", "symmetries"}
+        # calibration and inference settings, not the architecture: a checkpoint resumes under other ones
+        settings = {"temperature", "calibration_scale", "calibration_bias", "symmetries"}
         a, b = _config_to_json(stored), _config_to_json(config)
-        diff = sorted(k for k in a if k not in calibration and a[k] != b.get(k))
+        diff = sorted(k for k in a if k not in settings and a[k] != b.get(k))
         if diff:
             raise GppError(
                 f"{path / 'config.json'} does not match the requested config in "

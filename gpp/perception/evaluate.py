@@ -90,11 +90,10 @@ def calibrate_segmenter(params: SegmenterParams, points: np.ndarray, gt_ids: np.
     the argmax, hence correctness, does not depend on T (`fit_temperature`); with config.symmetries > 1
     the matched average does, so each T of the golden-section search on log T in [log 0.05, log 20]
     scores the averaged probabilities anew."""
-    base = params.replace(config=dataclasses.replace(params.config, temperature=1.0))
-    _, arrays = segmentation_report(base, points, gt_ids)
-    logits = arrays["logits"]
+    logits = segmentation_logits(params, points)
     if logits.shape[1] == 1:
-        temperature = fit_temperature(logits.reshape(-1, logits.shape[-1]), arrays["correct"])
+        _, _, _, correct = _scores(segmentation_probabilities(logits, 1.0), params.config.threshold, gt_ids)
+        temperature = fit_temperature(logits.reshape(-1, logits.shape[-1]), correct)
     else:
 
         def loss(log_t: float) -> float:

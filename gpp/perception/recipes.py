@@ -84,9 +84,9 @@ def _full() -> Recipe:
     data = DataConfig(source="sim", split="train", task="packing", num_shards=256, scenes_per_shard=8)
     return Recipe(
         name="full",
-        # the height map (ours): 0.848 test1 IoU against the DGCNN's 0.716 (docs/perception.md, eighteenth
-        # session); --segmentation-backbone dgcnn trains the point network of the reference instead
-        # with the 8 grid symmetries at test time (0.848 -> 0.897)
+        # the height map (ours) with its 8 grid symmetries at test time: test1 IoU 0.897, against 0.848 with
+        # one view and 0.716 for the DGCNN (docs/perception.md, eighteenth session); --segmentation-backbone
+        # dgcnn trains the reference's point network instead
         segmentation=SegmentationConfig.for_task("packing", backbone="heightmap", symmetries=8),
         completion=CompletionConfig.for_task("packing"),
         train_data=data,
