@@ -152,6 +152,8 @@ class EpisodeConfig:
         paths = self.perception_weight_paths()
         if paths:
             out["perception_weights"] = {kind: weights_digest(path) for kind, path in paths.items()}
+        if self.cost == "sp":  # the sp cost's networks by digest too: a refitted temperature starts anew
+            out["sp_networks"] = {kind: weights_digest(path) for kind, path in self.sp_weight_paths().items()}
         out["task_weight"] = self.goal_weight()
         out["seed"] = int(seed)
         return out
@@ -164,6 +166,12 @@ class EpisodeConfig:
         kinds = {"full": ("completion", "segmentation"), "gt_seg": ("completion",)}.get(self.perception, ())
         names = {"completion": self.completer_weights, "segmentation": self.segmenter_weights}
         return {kind: perception_weights(kind, names[kind], self.task) for kind in kinds}
+
+    def sp_weight_paths(self) -> dict[str, Path]:
+        """Checkpoint folder of each SP network ("grasp", "place") of the set sp_weights for this task."""
+        from gpp.perception.success import KINDS, default_sp_weights
+
+        return {kind: default_sp_weights(kind, self.task, self.sp_weights) for kind in KINDS}
 
     def task_config(self) -> Any:
         from gpp.tasks import get_task
@@ -237,10 +245,9 @@ def load_sp(config: EpisodeConfig) -> Any:
     GppError naming the missing file when the shipped weights are not there."""
     if config.cost != "sp":
         return None
-    from gpp.perception.success import KINDS, default_sp_weights, sp_models
+    from gpp.perception.success import sp_models
 
-    for kind in KINDS:
-        path = default_sp_weights(kind, config.task, config.sp_weights)
+    for kind, path in config.sp_weight_paths().items():
         for name in ("config.json", "params.msgpack"):
             if not (path / name).is_file():
                 raise _missing(path / name, f"the SP {kind} success network weights of the 'sp' cost")

@@ -5,6 +5,7 @@ from pathlib import Path
 
 from gpp.evaluation.results import complete_records, config_key, read_records
 from gpp.perception.checkpoint import perception_weights, weights_digest
+from gpp.perception.success import default_sp_weights
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
 
@@ -43,6 +44,10 @@ def test_committed_result_files_load_with_complete_episodes():
         # every committed column was perceived with the shipped completer and the "dgcnn" segmenter set (the
         # default until the eighteenth session), so `gpp eval --segmenter-weights dgcnn` resumes it
         assert config["perception_weights"] == weights, path.name
+        if config["cost"] == "sp":  # and the SP networks by digest (re-keyed in the nineteenth session)
+            sp_set = config["sp_weights"]
+            sp = {k: weights_digest(default_sp_weights(k, weights=sp_set)) for k in ("grasp", "place")}
+            assert config["sp_networks"] == sp, path.name
         counts[path.name] = len(episodes)
     assert {name: counts.get(name) for name in EPISODES} == EPISODES
 
@@ -58,3 +63,16 @@ def test_committed_step_column_resumes_with_the_dgcnn_segmenter():
     dgcnn = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
     assert config_key(dgcnn) == config_key(episodes[0]["config"])
     assert config_key(EpisodeConfig(**command).results_config(0)) != config_key(episodes[0]["config"])
+
+
+def test_committed_sp_column_resumes_with_its_weight_sets():
+    """The same for the SP column (narrow SP set, keyed by the SP networks' digests as well)."""
+    from gpp.evaluation.episodes import EpisodeConfig
+
+    episodes, _ = complete_records(read_records(RESULTS / "packing_test1_sp_full_narrow.jsonl")[0])
+    command = dict(task="packing", cost="sp", perception="full", split="test1", iterations=5)
+    command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
+    narrow = EpisodeConfig(**command, segmenter_weights="dgcnn", sp_weights="narrow").results_config(0)
+    assert config_key(narrow) == config_key(episodes[0]["config"])
+    default_sp = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
+    assert config_key(default_sp) != config_key(episodes[0]["config"])

@@ -132,6 +132,29 @@ def test_results_key_names_the_perception_networks_by_their_parameters(tmp_path)
         ep.load_perception(ep.EpisodeConfig(perception="gt-seg", completer_weights=str(tmp_path / "none")))
 
 
+def test_results_key_names_the_sp_networks_by_their_digests(tmp_path, monkeypatch):
+    import gpp.perception.success as success
+    from gpp.perception.checkpoint import weights_digest
+
+    assert "sp_networks" not in ep.EpisodeConfig(cost="gq").results_config(0)
+    default = ep.EpisodeConfig(cost="sp").results_config(0)["sp_networks"]
+    narrow = ep.EpisodeConfig(cost="sp", sp_weights="narrow").results_config(0)["sp_networks"]
+    for kind in ("grasp", "place"):
+        assert default[kind] == weights_digest(success.default_sp_weights(kind))
+        narrow_path = success.default_sp_weights(kind, weights="narrow")
+        assert narrow[kind] == weights_digest(narrow_path) != default[kind]
+    # a shipped set whose temperature is refitted under the same name is another configuration
+    for kind in ("grasp", "place"):
+        shutil.copytree(success.default_sp_weights(kind), tmp_path / f"sp_{kind}" / "default")
+    config_file = tmp_path / "sp_grasp" / "default" / "config.json"
+    saved = json.loads(config_file.read_text())
+    saved["config"]["temperature"] *= 1.5
+    config_file.write_text(json.dumps(saved))
+    monkeypatch.setattr(success, "WEIGHTS_DIR", tmp_path)
+    refitted = ep.EpisodeConfig(cost="sp").results_config(0)["sp_networks"]
+    assert refitted["place"] == default["place"] and refitted["grasp"] != default["grasp"]
+
+
 def test_episode_seeds_depend_on_seed_and_index_only():
     seeds = [ep.episode_seed(0, i) for i in range(50)]
     assert len(set(seeds)) == 50
