@@ -200,3 +200,49 @@ def run_sp_recipe(
         json.dumps({k: report[k] for k in ("counts", "training", "data_seconds", "seconds")}, indent=2) + "\n"
     )
     return report
+
+
+def recalibrate_sp_set(
+    data_dir: str | Path, out_dir: str | Path, weights: str = "default", task: str = "packing"
+) -> dict:
+    """Refit the temperature of both networks of a shipped SP weight set (SP_WEIGHT_SETS) on the SP dataset
+    in data_dir (held-out samples of the train split, e.g. a `val` split generated with newer perception
+    weights: the label rates move with the perception, and with them the calibration), without retraining.
+    Writes out_dir/sp_<kind>/<set> (the parameters unchanged; config.json's temperature refitted, the
+    previous one and the data kept in its metadata under "recalibration"). Returns {kind: that record}."""
+    from gpp.perception.success import (
+        KINDS,
+        WEIGHT_DIRS,
+        default_sp_weights,
+        load_success,
+        read_success_config,
+    )
+
+    data_dir, out_dir = Path(data_dir), Path(out_dir)
+    dataset = load_sp_dataset(data_dir)
+    source = json.loads((data_dir / "dataset.json").read_text())
+    if source.get("split") != "train":
+        raise GppError(
+            f"{data_dir} holds {source.get('split')!r} samples: calibrate on held-out samples of the train "
+            "split (e.g. the val split of eval/success_prediction.py --generate-shards), not on a test split"
+        )
+    records = {}
+    for kind in KINDS:
+        path = default_sp_weights(kind, task, weights)
+        params = load_success(path, kind)
+        _, metadata = read_success_config(path)
+        labels = dataset[f"{kind}_label"]
+        if len(labels) == 0:
+            raise GppError(f"no {kind} samples in {data_dir}: generate more data")
+        refitted = calibrate(params, dataset[f"{kind}_inputs"], labels)
+        record = {
+            "data": source,
+            "samples": int(len(labels)),
+            "positive_rate": float(labels.mean()),
+            "previous_temperature": params.config.temperature,
+            "temperature": refitted.config.temperature,
+        }
+        metadata = {**metadata, "recalibration": record}
+        save_success(out_dir / WEIGHT_DIRS[kind] / weights, refitted, metadata)
+        records[kind] = record
+    return records

@@ -240,3 +240,48 @@ def test_checkpoint_round_trip_and_errors(tmp_path):
     (tmp_path / "g" / "params.msgpack").unlink()
     with pytest.raises(GppError, match="params.msgpack"):
         load_success(tmp_path / "g")
+
+
+def test_recalibrating_a_weight_set_refits_only_the_temperatures(tmp_path, monkeypatch):
+    import json
+
+    import gpp.perception.success as success
+    from gpp.perception.checkpoint import weights_digest
+    from gpp.perception.success_recipes import recalibrate_sp_set
+    from gpp.perception.success_training import gate, success_logits
+
+    rng = np.random.default_rng(3)
+    shipped = tmp_path / "weights"
+    for kind, n_points in (("grasp", 128), ("place", 64)):
+        config = SuccessConfig.for_kind(kind, num_points=n_points, **SMALL)
+        save_success(shipped / f"sp_{kind}" / "default", init_success(config, seed=1), {"recipe": "test"})
+    data = tmp_path / "val"
+    data.mkdir()
+    arrays = {}
+    for kind, n_points, n in (("grasp", 128, 40), ("place", 64, 24)):
+        arrays[f"{kind}_inputs"] = rng.normal(0, 0.02, (n, n_points, 3)).astype(np.float32)
+        arrays[f"{kind}_label"] = rng.random(n) < 0.3
+    np.savez(data / "shard_00000.npz", **arrays)
+    (data / "dataset.json").write_text(json.dumps({"split": "train", "num_shards": 1}))
+    monkeypatch.setattr(success, "WEIGHTS_DIR", shipped)
+    before = {k: weights_digest(success.default_sp_weights(k)) for k in ("grasp", "place")}
+    out = tmp_path / "out"
+    records = recalibrate_sp_set(data, out)
+    for kind in ("grasp", "place"):
+        old = success.load_success(shipped / f"sp_{kind}" / "default")
+        new = success.load_success(out / f"sp_{kind}" / "default")
+        inputs, labels = arrays[f"{kind}_inputs"], arrays[f"{kind}_label"]
+        kept = gate(old, inputs)
+        expected = fit_temperature(success_logits(old, inputs[kept]), labels[kept])
+        assert new.config.temperature == pytest.approx(expected) == records[kind]["temperature"]
+        assert dataclasses.replace(new.config, temperature=old.config.temperature) == old.config
+        old_bytes = (shipped / f"sp_{kind}" / "default" / "params.msgpack").read_bytes()
+        assert (out / f"sp_{kind}" / "default" / "params.msgpack").read_bytes() == old_bytes
+        _, metadata = success.read_success_config(out / f"sp_{kind}" / "default")
+        assert metadata["recipe"] == "test"
+        assert metadata["recalibration"]["previous_temperature"] == old.config.temperature
+        assert metadata["recalibration"]["samples"] == len(labels)
+        assert weights_digest(out / f"sp_{kind}" / "default") != before[kind]
+    (data / "dataset.json").write_text(json.dumps({"split": "test1", "num_shards": 1}))
+    with pytest.raises(GppError, match="held-out samples of the train"):
+        recalibrate_sp_set(data, out)
