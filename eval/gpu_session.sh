@@ -9,6 +9,7 @@
 #               (train/sp_train.py --recipe $SP_RECIPE, default full; SP_DATA_S, SP_TRAIN_S, SP_TEST_DATA)
 #               -> $OUT/spg, $OUT/spp params, $OUT/sp_meta.tar.gz; the new
 #               networks replace the shipped ones for the later stages of the call (SP_INSTALL=0: not)
+#   perception_speed  inference speed of the shipped perception networks -> $OUT/perception_speed_<symmetries>.json
 #   sim robot planner episodes costs   the GPU benchmarks (eval/bench_*.py) -> $OUT/bench_*_gpu.json
 #   eval        `gpp eval $EVAL_ARGS` for the rest of the call -> $OUT/eval (JSON lines, resumable)
 # The tree and .whl must fit the 64 MiB a call carries: for an sp call, or any call that does not need the SP
@@ -85,6 +86,16 @@ if [[ $stages == *" sp "* ]]; then
     done
     echo "== installed the new SP networks for the rest of the call"
   fi
+fi
+# perception_speed: the shipped networks' inference speed (eval/perception.py --speed-only; PERCEPTION_SPEED_ARGS
+# adds arguments, e.g. "--symmetries 1" for the one-view segmenter) -> $OUT/perception_speed*.json
+if [[ $stages == *" perception_speed "* ]] && [ "$(left)" -gt 30 ]; then
+  for symmetries in ${PERCEPTION_SPEED_SYMMETRIES:-8 1}; do
+    echo "== perception speed, $symmetries segmenter symmetries"
+    timeout "$(left)" python3 eval/perception.py --speed-only --symmetries "$symmetries" --out /tmp/perception_speed \
+      ${PERCEPTION_SPEED_ARGS:-} 2>&1 | quiet | tail -8
+    cp /tmp/perception_speed/perception_eval.json "$OUT/perception_speed_$symmetries.json"
+  done
 fi
 bench() {  # bench <name> <seconds, at most the time left> <output suffix> <args...>
   local name=$1 budget=$2 suffix=$3

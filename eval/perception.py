@@ -33,6 +33,32 @@ class Args:
     speed_only: bool = False  # skip the splits, only measure speed
     random_weights: bool = False  # speed of freshly initialised full-size networks (no checkpoint needed)
     max_segments: int = 2000  # cap on completion samples per split (CPU time)
+    # override the segmenter's test-time grid symmetries (SegmentationConfig.symmetries): 1 takes the
+    # checkpoint's one-view temperature (metadata "temperature_one_view"); another value than the
+    # checkpoint's has no fitted temperature, so it is refused unless --speed-only
+    symmetries: int | None = None
+
+
+def _with_symmetries(segmenter, path: Path, args: Args):
+    """The segmenter with args.symmetries test-time symmetries and the temperature fitted for them."""
+    from gpp.errors import GppError
+    from gpp.perception.checkpoint import read_config
+
+    config = segmenter.config
+    if args.symmetries == config.symmetries:
+        return segmenter
+    temperature = config.temperature
+    if args.symmetries == 1 and not args.random_weights:
+        temperature = read_config(path)[2].get("temperature_one_view")
+    if temperature is None or (args.symmetries != 1 and not args.speed_only):
+        raise GppError(
+            f"{path} has no temperature fitted for {args.symmetries} symmetries (its own: "
+            f"{config.symmetries}; one view: metadata temperature_one_view): use --speed-only, or fit one "
+            "with gpp.perception.evaluate.calibrate_segmenter"
+        )
+    return segmenter.replace(
+        config=dataclasses.replace(config, symmetries=args.symmetries, temperature=float(temperature))
+    )
 
 
 def main(args: Args) -> int:
@@ -56,9 +82,12 @@ def main(args: Args) -> int:
     else:
         segmenter = load_checkpoint(segmenter_path, "segmentation")
         completer = load_checkpoint(completer_path, "completion")
+    if args.symmetries is not None:
+        segmenter = _with_symmetries(segmenter, segmenter_path, args)
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict = {
         "segmenter": str(segmenter_path),
+        "segmenter_symmetries": segmenter.config.symmetries,
         "completer": str(completer_path),
         "splits": {},
     }
