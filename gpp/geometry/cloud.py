@@ -99,3 +99,22 @@ def estimate_normals(points: jnp.ndarray, mask: jnp.ndarray, k: int = 16) -> jnp
     idx = knn_indices(points, mask, k)
     normals = pca_normals(points, idx)
     return orient_away_from(normals, points, masked_centroid(points, mask))
+
+
+def farthest_point_indices(points: jnp.ndarray, n: int) -> jnp.ndarray:
+    """Indices (n,) of a farthest-point sample of points (N, 3), N >= n: row 0 first, then each time the
+    row farthest from those taken (ties: the lowest index, as np.argmax). Jittable and vmappable (one
+    lax.fori_loop of n - 1 steps over N distances)."""
+    if n > points.shape[0]:
+        raise ValueError(f"cannot take {n} farthest points of {points.shape[0]}")
+
+    def step(i, state):
+        taken, nearest = state
+        d = jnp.sum(jnp.square(points - points[taken[i - 1]]), axis=-1)
+        nearest = jnp.minimum(nearest, d)
+        return taken.at[i].set(jnp.argmax(nearest).astype(jnp.int32)), nearest
+
+    taken = jnp.zeros(n, jnp.int32)
+    nearest = jnp.full(points.shape[0], jnp.inf, points.dtype)
+    taken, _ = jax.lax.fori_loop(1, n, step, (taken, nearest))
+    return taken

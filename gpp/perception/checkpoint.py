@@ -95,7 +95,14 @@ def load_checkpoint(
         raise GppError(f"{path / 'config.json'} holds a {kind} network, expected {expected_kind}")
     if config is not None:
         # calibration and inference settings, not the architecture: a checkpoint resumes under other ones
-        settings = {"temperature", "calibration_scale", "calibration_bias", "symmetries"}
+        settings = {
+            "temperature",
+            "calibration_scale",
+            "calibration_bias",
+            "symmetries",
+            "merge_observed",
+            "observed_certainty",
+        }
         a, b = _config_to_json(stored), _config_to_json(config)
         diff = sorted(k for k in a if k not in settings and a[k] != b.get(k))
         if diff:

@@ -16,6 +16,7 @@ from flax import nnx, struct
 
 from gpp.errors import GppError, unknown_name
 from gpp.frames import TABLE_Z
+from gpp.geometry.cloud import farthest_point_indices
 from gpp.perception.pointnet import PCNEncoder, SharedMLP
 
 # "nearest ground-truth point <= beta" per task [m] (DESIGN.md "Completion"; reference code).
@@ -37,6 +38,12 @@ class CompletionConfig:
     calibration_scale: float = 1.0  # certainty = sigmoid(scale * logit + bias), fitted on held-out data
     calibration_bias: float = 0.0
     task: str = "packing"
+    # Ours, an inference setting: the completion is a farthest-point sample of num_points_out points of the
+    # union of the network's points and the observed segment (the sensed points lie on the surface; PoinTr
+    # and others likewise join the input to the prediction). Observed points get the certainty
+    # observed_certainty, fitted on held-out data (the fraction of kept observed points within beta).
+    merge_observed: bool = False
+    observed_certainty: float = 1.0
 
     @classmethod
     def for_task(cls, task: str, **overrides) -> CompletionConfig:
@@ -80,12 +87,16 @@ class Completion(struct.PyTreeNode):
 
     points: (M, 3) float32, completed cloud, world frame [m].
     certainty: (M,) float32, calibrated P(point within beta of the true surface).
-    logits: (M,) float32, raw uncertainty-head logits (before calibration).
+    logits: (M,) float32, raw uncertainty-head logits (before calibration; for an observed point, the logit
+        that calibrates to observed_certainty).
+    observed: (M,) bool, the point is a point of the observed segment (config.merge_observed), not the
+        network's.
     """
 
     points: jax.Array
     certainty: jax.Array
     logits: jax.Array
+    observed: jax.Array
 
 
 def init_completer(config: CompletionConfig, seed: int = 0) -> CompleterParams:
@@ -111,9 +122,22 @@ def complete(params: CompleterParams, segment_cloud: jax.Array) -> Completion:
 
     Pure in params and cloud: `jax.vmap(complete, in_axes=(None, 0))` completes a batch of segments.
     """
+    config = params.config
     points, logits = complete_raw(params, segment_cloud)
-    certainty = jax.nn.sigmoid(params.config.calibration_scale * logits + params.config.calibration_bias)
-    return Completion(points=points, certainty=certainty, logits=logits)
+    certainty = jax.nn.sigmoid(config.calibration_scale * logits + config.calibration_bias)
+    observed = jnp.zeros(points.shape[0], bool)
+    if config.merge_observed:
+        sensed = jnp.asarray(segment_cloud, points.dtype)
+        n = sensed.shape[0]
+        c = jnp.clip(config.observed_certainty, 1e-6, 1.0 - 1e-6)
+        sensed_logit = (jnp.log(c) - jnp.log1p(-c) - config.calibration_bias) / config.calibration_scale
+        points = jnp.concatenate([points, sensed])
+        certainty = jnp.concatenate([certainty, jnp.full(n, config.observed_certainty, certainty.dtype)])
+        logits = jnp.concatenate([logits, jnp.full(n, sensed_logit, logits.dtype)])
+        observed = jnp.concatenate([observed, jnp.ones(n, bool)])
+        keep = farthest_point_indices(points, config.num_points_out)
+        points, certainty, logits, observed = points[keep], certainty[keep], logits[keep], observed[keep]
+    return Completion(points=points, certainty=certainty, logits=logits, observed=observed)
 
 
 def pairwise_sq_dist(a: jax.Array, b: jax.Array) -> jax.Array:

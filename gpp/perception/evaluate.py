@@ -16,14 +16,14 @@ from gpp.perception.calibration import (
     fit_temperature,
     golden_section,
 )
-from gpp.perception.completion import CompleterParams, complete_raw, mirrored_baseline
+from gpp.perception.completion import CompleterParams, Completion, complete, mirrored_baseline
 from gpp.perception.metrics import completion_scores, score_segmentation
 from gpp.perception.segmentation import SegmenterParams, matched_average, symmetry_logits
 from gpp.perception.training import batched_apply
 
 _symmetry_logits_batch = jax.jit(jax.vmap(symmetry_logits, in_axes=(None, 0)))
 _matched_average_batch = jax.jit(jax.vmap(matched_average, in_axes=(0, None)))
-_complete_raw_batch = jax.jit(jax.vmap(complete_raw, in_axes=(None, 0)))
+_complete_batch = jax.jit(jax.vmap(complete, in_axes=(None, 0)))
 
 
 def segmentation_logits(params: SegmenterParams, points: np.ndarray, batch_size: int = 64) -> np.ndarray:
@@ -105,12 +105,11 @@ def calibrate_segmenter(params: SegmenterParams, points: np.ndarray, gt_ids: np.
     return params.replace(config=dataclasses.replace(params.config, temperature=temperature))
 
 
-def completion_outputs(
-    params: CompleterParams, partial: np.ndarray, batch_size: int = 64
-) -> tuple[np.ndarray, np.ndarray]:
-    """(points (C, M, 3) world [m], raw logits (C, M)) of partial clouds (C, n, 3) world [m]."""
-    outs = batched_apply(_complete_raw_batch, params, partial, batch_size)
-    return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
+def completion_outputs(params: CompleterParams, partial: np.ndarray, batch_size: int = 64) -> Completion:
+    """The completions (`complete`: points (C, M, 3) world [m], certainty, logits, observed (C, M)) of
+    partial clouds (C, n, 3) world [m], as NumPy arrays."""
+    outs = batched_apply(_complete_batch, params, partial, batch_size)
+    return jax.tree.map(lambda *parts: np.concatenate([np.asarray(p) for p in parts]), *outs)
 
 
 def completion_report(
@@ -126,9 +125,8 @@ def completion_report(
     completed points within beta of the ground truth), ece / auroc of the calibrated certainty for predicting
     within-beta, and the mirrored-partial baseline's chamfer_mm and within_beta.
     """
-    points, logits = completion_outputs(params, partial)
-    cfg = params.config
-    certainty = 1.0 / (1.0 + np.exp(-(cfg.calibration_scale * logits + cfg.calibration_bias)))
+    out = completion_outputs(params, partial)
+    points, logits, certainty, cfg = out.points, out.logits, out.certainty, params.config
     rng = np.random.default_rng(baseline_seed)
     chamfer, within, base_chamfer, base_within = [], [], [], []
     for c in range(len(partial)):
@@ -154,18 +152,33 @@ def completion_report(
         "correct": within_all,
         "logits": logits,
         "points": points,
+        "observed": out.observed,
         "chamfer": np.asarray(chamfer),
     }
+    if cfg.merge_observed:
+        observed = out.observed.ravel()
+        metrics["observed_fraction"] = float(observed.mean())
+        kept = within_all[observed]
+        metrics["observed_within_beta"] = float(kept.mean()) if len(kept) else float("nan")
     return metrics, arrays
 
 
 def calibrate_completer(params: CompleterParams, partial: np.ndarray, gt: np.ndarray) -> CompleterParams:
-    """Fit Platt scaling (scale, bias) of the uncertainty logits on held-out segments."""
-    _, arrays = completion_report(params, partial, gt, baseline=False)
+    """Fit Platt scaling (scale, bias) of the uncertainty logits on held-out segments (on the network's own
+    points), then, with config.merge_observed, the observed points' certainty: the fraction of the observed
+    points kept in the completions that lie within beta of the ground truth (its maximum-likelihood value)."""
+    config = params.config
+    raw = params.replace(config=dataclasses.replace(config, merge_observed=False))
+    _, arrays = completion_report(raw, partial, gt, baseline=False)
     scale, bias = fit_platt(arrays["logits"].ravel(), arrays["correct"])
-    return params.replace(
-        config=dataclasses.replace(params.config, calibration_scale=scale, calibration_bias=bias)
-    )
+    config = dataclasses.replace(config, calibration_scale=scale, calibration_bias=bias)
+    if config.merge_observed:
+        _, merged = completion_report(params.replace(config=config), partial, gt, baseline=False)
+        observed = merged["observed"].ravel()
+        if observed.any():
+            fraction = float(merged["correct"][observed].mean())
+            config = dataclasses.replace(config, observed_certainty=float(np.clip(fraction, 1e-3, 1 - 1e-3)))
+    return params.replace(config=config)
 
 
 def inference_speed(
@@ -182,7 +195,6 @@ def inference_speed(
 
     import jax.numpy as jnp
 
-    from gpp.perception.completion import complete
     from gpp.perception.segmentation import segment
 
     rng = np.random.default_rng(seed)

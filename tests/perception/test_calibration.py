@@ -1,6 +1,7 @@
 """ECE, AUROC and the post-hoc calibration fits against hand-computed references."""
 
 import numpy as np
+import pytest
 
 from gpp.perception.calibration import (
     auroc,
@@ -56,3 +57,34 @@ def test_reliability_diagram_is_written(tmp_path, rng):
     confidence = rng.uniform(size=1000)
     plot_reliability({"a": (confidence, confidence > 0.5)}, tmp_path / "r.png", "test")
     assert (tmp_path / "r.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_calibrated_merge_gives_observed_points_their_within_beta_rate(rng):
+    """calibrate_completer fits Platt scaling on the network's own points and, with merge_observed, the
+    observed points' certainty as the fraction of the kept observed points within beta."""
+    import dataclasses
+
+    from conftest import TINY_COMP
+
+    from gpp.perception.completion import init_completer
+    from gpp.perception.evaluate import calibrate_completer, completion_report
+
+    config = dataclasses.replace(TINY_COMP, beta=0.004)
+    params = init_completer(dataclasses.replace(config, merge_observed=True), seed=3)
+    partial = rng.normal(0, 0.02, (6, 64, 3)).astype(np.float32) + np.float32([0.4, 0.0, -0.05])
+    # ground truth: half of each segment's points moved 3 cm off, so half of the observed points are wrong
+    gt = np.concatenate([partial[:, :32], partial[:, 32:] + np.float32([0.03, 0, 0])], axis=1)
+    calibrated = calibrate_completer(params, partial, gt)
+    raw = calibrate_completer(params.replace(config=config), partial, gt)
+    assert (calibrated.config.calibration_scale, calibrated.config.calibration_bias) == (
+        raw.config.calibration_scale,
+        raw.config.calibration_bias,
+    )
+    metrics, arrays = completion_report(calibrated, partial, gt, baseline=False)
+    observed = arrays["observed"].ravel()
+    assert observed.any()
+    expected = arrays["correct"][observed].mean()
+    assert 0.2 < expected < 0.8
+    assert calibrated.config.observed_certainty == pytest.approx(expected)
+    assert metrics["observed_within_beta"] == pytest.approx(expected)
+    assert raw.config.observed_certainty == 1.0  # untouched without the merge

@@ -82,3 +82,17 @@ def test_weights_digest_names_parameters_and_inference_settings_not_metadata(tmp
     (path / "params.msgpack").unlink()
     with pytest.raises(GppError, match="params not found"):
         weights_digest(path)
+
+
+def test_merge_observed_is_an_inference_setting(tmp_path):
+    """A completer checkpoint resumes under other merge settings, and a config.json without the fields
+    (written before they existed) loads with the merge off."""
+    save_checkpoint(tmp_path / "comp", init_completer(TINY_COMP))
+    merged = dataclasses.replace(TINY_COMP, merge_observed=True, observed_certainty=0.9)
+    assert load_checkpoint(tmp_path / "comp", config=merged).config.merge_observed is False
+    document = json.loads((tmp_path / "comp" / "config.json").read_text())
+    for name in ("merge_observed", "observed_certainty"):
+        document["config"].pop(name)
+    (tmp_path / "comp" / "config.json").write_text(json.dumps(document))
+    assert load_completer(tmp_path / "comp") is not None
+    assert load_checkpoint(tmp_path / "comp").config == TINY_COMP

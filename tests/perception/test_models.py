@@ -160,3 +160,51 @@ def test_mirrored_baseline_reflects_through_the_centre(rng):
     mirror = partial.copy()
     mirror[:, :2] = 2 * centre - mirror[:, :2]
     assert cKDTree(np.concatenate([partial, mirror])).query(out)[0].max() < 1e-9
+
+
+def _np_farthest(points: np.ndarray, n: int) -> list[int]:
+    taken, nearest = [0], np.full(len(points), np.inf)
+    for _ in range(n - 1):
+        nearest = np.minimum(nearest, np.sum((points - points[taken[-1]]) ** 2, axis=1))
+        taken.append(int(np.argmax(nearest)))
+    return taken
+
+
+def test_farthest_point_indices_match_numpy_and_batch(rng):
+    from gpp.geometry.cloud import farthest_point_indices
+
+    clouds = rng.normal(0, 0.05, (3, 200, 3)).astype(np.float32)
+    clouds[1, 100:] = clouds[1, :100]  # duplicates
+    batched = jax.jit(jax.vmap(lambda c: farthest_point_indices(c, 64)))(jnp.asarray(clouds))
+    for b in range(3):
+        assert list(np.asarray(batched[b])) == _np_farthest(clouds[b].astype(np.float64), 64)
+    assert len(set(np.asarray(batched[1]).tolist())) == 64  # no point twice
+    assert len(set(np.asarray(farthest_point_indices(jnp.asarray(clouds[1]), 100)).tolist())) == 100
+
+
+def test_completion_merged_with_the_observed_segment(rng):
+    raw_config = dataclasses.replace(TINY_COMP, calibration_scale=1.3, calibration_bias=-0.2)
+    raw = init_completer(raw_config, seed=2)
+    merged = raw.replace(config=dataclasses.replace(raw_config, merge_observed=True, observed_certainty=0.93))
+    segments = rng.normal(0, 0.03, (4, 64, 3)).astype(np.float32) + np.array([0.4, 0.0, -0.05], np.float32)
+    plain = complete(raw, jnp.asarray(segments[0]))
+    assert not np.asarray(plain.observed).any()
+    out = jax.jit(jax.vmap(complete, in_axes=(None, 0)))(merged, jnp.asarray(segments))
+    assert out.points.shape == (4, TINY_COMP.num_points_out, 3) and out.observed.shape == (4, 64)
+    for b in range(4):
+        single = complete(merged, jnp.asarray(segments[b]))
+        np.testing.assert_allclose(out.points[b], single.points, atol=TOL)
+        net = complete(raw, jnp.asarray(segments[b]))
+        union = np.concatenate([np.asarray(net.points), segments[b]])
+        expected = _np_farthest(union.astype(np.float64), TINY_COMP.num_points_out)
+        np.testing.assert_allclose(out.points[b], union[expected], atol=TOL)
+        observed = np.asarray(out.observed[b])
+        assert np.array_equal(observed, np.asarray(expected) >= TINY_COMP.num_points_out)
+        assert 0 < observed.sum() < len(observed)  # both kinds of point are kept
+        certainty = np.asarray(out.certainty[b])
+        np.testing.assert_allclose(certainty[observed], 0.93, atol=1e-6)
+        from_net = np.asarray(expected)[~observed]
+        np.testing.assert_allclose(certainty[~observed], np.asarray(net.certainty)[from_net], atol=TOL)
+        # an observed point's logit is the one that calibrates to its certainty
+        logits = np.asarray(out.logits[b])[observed]
+        np.testing.assert_allclose(1 / (1 + np.exp(-(1.3 * logits - 0.2))), 0.93, atol=1e-5)
