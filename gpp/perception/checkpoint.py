@@ -186,6 +186,10 @@ def perception_weights(kind: str, weights: str = "default", task: str = "packing
     )
 
 
+# completion config fields added in the nineteenth session, with their defaults (see weights_digest)
+_ADDED_LATER = {"merge_observed": False, "observed_certainty": 1.0}
+
+
 def weights_digest(path: str | Path) -> str:
     """The first 12 hex digits of the SHA-256 of a checkpoint's network config (config.json's "config":
     architecture and inference settings such as the temperature and symmetries, not the training metadata)
@@ -200,6 +204,9 @@ def weights_digest(path: str | Path) -> str:
         config = json.loads((path / "config.json").read_text())["config"]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as error:
         raise GppError(f"cannot read the network config of {path / 'config.json'}: {error!r}") from error
+    # config fields added after the first digests were taken are left out while at their defaults, so a
+    # network's digest (and the results keyed by it) stays what it was
+    config = {k: v for k, v in config.items() if not (k in _ADDED_LATER and v == _ADDED_LATER[k])}
     digest = hashlib.sha256(json.dumps(config, sort_keys=True, separators=(",", ":")).encode())
     with open(params_file, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):

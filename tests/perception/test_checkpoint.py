@@ -96,3 +96,19 @@ def test_merge_observed_is_an_inference_setting(tmp_path):
     (tmp_path / "comp" / "config.json").write_text(json.dumps(document))
     assert load_completer(tmp_path / "comp") is not None
     assert load_checkpoint(tmp_path / "comp").config == TINY_COMP
+
+
+def test_digest_leaves_out_later_fields_at_their_defaults(tmp_path):
+    """A completer written before merge_observed existed keeps its digest when rewritten with the fields at
+    their defaults; the merge on is another network."""
+    from gpp.perception.checkpoint import weights_digest
+
+    path = save_checkpoint(tmp_path / "comp", init_completer(TINY_COMP))
+    with_fields = weights_digest(path)
+    document = json.loads((path / "config.json").read_text())
+    for name in ("merge_observed", "observed_certainty"):
+        document["config"].pop(name)
+    (path / "config.json").write_text(json.dumps(document))
+    assert weights_digest(path) == with_fields
+    merged = init_completer(dataclasses.replace(TINY_COMP, merge_observed=True))
+    assert weights_digest(save_checkpoint(tmp_path / "merged", merged)) != with_fields
