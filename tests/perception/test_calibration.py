@@ -1,7 +1,10 @@
 """ECE, AUROC and the post-hoc calibration fits against hand-computed references."""
 
+import dataclasses
+
 import numpy as np
 import pytest
+from conftest import TINY_COMP
 
 from gpp.perception.calibration import (
     auroc,
@@ -62,10 +65,6 @@ def test_reliability_diagram_is_written(tmp_path, rng):
 def test_calibrated_merge_gives_observed_points_their_within_beta_rate(rng):
     """calibrate_completer fits Platt scaling on the network's own points and, with merge_observed, the
     observed points' certainty as the fraction of the kept observed points within beta."""
-    import dataclasses
-
-    from conftest import TINY_COMP
-
     from gpp.perception.completion import init_completer
     from gpp.perception.evaluate import calibrate_completer, completion_report
 
