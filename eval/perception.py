@@ -37,6 +37,9 @@ class Args:
     # checkpoint's one-view temperature (metadata "temperature_one_view"); another value than the
     # checkpoint's has no fitted temperature, so it is refused unless --speed-only
     symmetries: int | None = None
+    # the completions merged with their observed segments, with the calibration kept in the completer's
+    # metadata (gpp.perception.checkpoint.with_observed_merge; docs/perception.md, nineteenth session)
+    merge_observed: bool = False
 
 
 def _with_symmetries(segmenter, path: Path, args: Args):
@@ -84,11 +87,16 @@ def main(args: Args) -> int:
         completer = load_checkpoint(completer_path, "completion")
     if args.symmetries is not None:
         segmenter = _with_symmetries(segmenter, segmenter_path, args)
+    if args.merge_observed:
+        from gpp.perception.checkpoint import with_observed_merge
+
+        completer = with_observed_merge(completer, completer_path)
     args.out.mkdir(parents=True, exist_ok=True)
     results: dict = {
         "segmenter": str(segmenter_path),
         "segmenter_symmetries": segmenter.config.symmetries,
         "completer": str(completer_path),
+        "completer_merge_observed": completer.config.merge_observed,
         "splits": {},
     }
     for split in () if args.speed_only else args.splits:

@@ -1,8 +1,14 @@
-"""Refit the completer's calibration (Platt scaling of the uncertainty head and, with the observed merge, the
-observed points' certainty) on the recipe's held-out validation scenes, without retraining; optionally switch
-the merge with the observed segment (CompletionConfig.merge_observed) on or off.
+"""Refit the completer's calibration on the recipe's held-out validation scenes, without retraining.
 
-Example (the nineteenth session's shipped completer):
+Without --merge-observed: the Platt scaling of the uncertainty head is refitted in the checkpoint's config
+(the earlier values kept in its metadata under "recalibration"). With --merge-observed True: the calibration
+of the completion merged with the observed segment (CompletionConfig.merge_observed: Platt scaling on the
+network's points, then the observed points' certainty) is fitted and recorded in the checkpoint's metadata
+under "observed_merge", the config left as it is (so the network's digest, and the results keyed by it, stay);
+`gpp eval --merge-observed`, `eval/perception.py --merge-observed` and `load_completer(merge_observed=True)`
+apply it. --apply writes the merged config itself instead.
+
+Example (the nineteenth session's record in the shipped completer):
   python train/completion_calibrate.py --merge-observed True --workers 2     # in place of the shipped one
 The validation data (the recipe's `validation_data`: train-split scenes of another seed) are generated into
 --data-dir first, or resumed there.
@@ -23,28 +29,9 @@ class Args:
     data_dir: Path = Path("data/perception_val")  # the recipe's validation shards (generated if missing)
     recipe: str = "full"  # whose validation_data (gpp.perception.recipes.RECIPES)
     workers: int = 1  # data generation processes
-    merge_observed: bool | None = None  # set CompletionConfig.merge_observed (default: keep the checkpoint's)
+    merge_observed: bool = False  # fit the calibration of the completion merged with the observed segment
+    apply: bool = False  # with --merge-observed: write the merged config instead of recording it in metadata
     task: str = "packing"
-    # write the checkpoint as it was before its last recalibration (the settings kept in its metadata under
-    # "recalibration"; no data needed): e.g. the completer that perceived the committed docs/results columns
-    restore_previous: bool = False
-
-
-def _restore_previous(params, path: Path, args: Args) -> int:
-    from gpp.errors import GppError
-    from gpp.perception.checkpoint import read_config, save_checkpoint, weights_digest
-
-    _, _, metadata = read_config(path)
-    if "recalibration" not in metadata:
-        raise GppError(f"{path / 'config.json'} records no earlier calibration (no metadata 'recalibration')")
-    metadata = dict(metadata)
-    previous = metadata.pop("recalibration")["previous"]
-    if args.out is None:
-        raise GppError("--restore-previous needs --out (the folder to write the earlier checkpoint to)")
-    params = params.replace(config=dataclasses.replace(params.config, **previous))
-    save_checkpoint(args.out, params, metadata)
-    print(f"wrote {args.out} (digest {weights_digest(args.out)}): {previous}")
-    return 0
 
 
 def main(args: Args) -> int:
@@ -54,31 +41,32 @@ def main(args: Args) -> int:
     from gpp.perception.recipes import get_recipe
 
     path = perception_weights("completion", args.weights, args.task)
-    params = load_checkpoint(path, "completion")
-    if args.restore_previous:
-        return _restore_previous(params, path, args)
-    before = params.config  # as stored, before --merge-observed
-    if args.merge_observed is not None:
-        params = params.replace(config=dataclasses.replace(params.config, merge_observed=args.merge_observed))
+    stored = load_checkpoint(path, "completion")
+    params = stored
+    if args.merge_observed:
+        params = params.replace(config=dataclasses.replace(params.config, merge_observed=True))
     data_config = get_recipe(args.recipe).validation_data
     generate_dataset(args.data_dir, data_config, args.workers)
     data = load_dataset(args.data_dir)
     params = calibrate_completer(params, data["comp_partial"], data["comp_gt"])
     metrics, _ = completion_report(params, data["comp_partial"], data["comp_gt"])
     _, _, metadata = read_config(path)
-    fields = ("calibration_scale", "calibration_bias", "merge_observed", "observed_certainty")
-    metadata = {
-        **metadata,
-        "recalibration": {
-            "data": dataclasses.asdict(data_config),
-            "segments": int(len(data["comp_partial"])),
-            "previous": {name: getattr(before, name) for name in fields},
-            "validation": metrics,
-        },
+    c = params.config
+    fields = ("calibration_scale", "calibration_bias", "observed_certainty")
+    record = {
+        **({name: getattr(c, name) for name in fields} if args.merge_observed and not args.apply else {}),
+        "data": dataclasses.asdict(data_config),
+        "segments": int(len(data["comp_partial"])),
+        "validation": metrics,
     }
+    if args.merge_observed and not args.apply:
+        metadata = {**metadata, "observed_merge": record}
+        params = stored  # the config stays
+    else:
+        previous = {name: getattr(stored.config, name) for name in (*fields, "merge_observed")}
+        metadata = {**metadata, "recalibration": {**record, "previous": previous}}
     out = args.out or path
     save_checkpoint(out, params, metadata)
-    c = params.config
     m = metrics
     print(
         f"scale {c.calibration_scale:.4f}, bias {c.calibration_bias:.4f}, merge_observed {c.merge_observed}, "

@@ -67,6 +67,10 @@ class Args:
     """Completion network of --perception full and gt-seg: the shipped set (default) or a checkpoint folder.
     Results files name both networks by the digest of their config and parameters, so other weights never
     resume or mix with these episodes."""
+    merge_observed: bool = False
+    """Merge each completion with its observed segment (ours: a farthest-point sample of the network's and
+    the sensed points, with the calibration kept in the completer's metadata;
+    CompletionConfig.merge_observed). Keyed in the results when set."""
     shard: str | None = None
     """I/N: run only the episodes e with e % N == I, into results/<name>.shard-I-of-N.jsonl, so that N
     processes or machines share one column; a later run without --shard merges the shard files it finds
@@ -139,6 +143,7 @@ def run(args: Args) -> int:
             sp_weights=args.sp_weights,
             segmenter_weights=args.segmenter_weights,
             completer_weights=args.completer_weights,
+            merge_observed=args.merge_observed,
         )
         for cost in _names(args.cost, "cost")
         for mode in _names(args.perception, "perception")

@@ -101,6 +101,9 @@ class EpisodeConfig:
     # (results_config)
     segmenter_weights: str = "default"
     completer_weights: str = "default"
+    # ours: the completions merged with their observed segments (checkpoint.with_observed_merge: the
+    # calibration kept in the completer's metadata; docs/perception.md, nineteenth session)
+    merge_observed: bool = False
 
     def __post_init__(self) -> None:
         if self.task not in TASK_NAMES:
@@ -224,7 +227,8 @@ def load_perception(config: EpisodeConfig) -> tuple[Any, Any]:
     from gpp.perception.segmentation import TASK_THRESHOLD
 
     loaded = {}
-    for kind, path in config.perception_weight_paths().items():
+    paths = config.perception_weight_paths()
+    for kind, path in paths.items():
         for name in ("config.json", "params.msgpack"):
             if not (path / name).is_file():
                 raise _missing(
@@ -232,6 +236,10 @@ def load_perception(config: EpisodeConfig) -> tuple[Any, Any]:
                     f"the {kind} network weights that perception mode {config.perception!r} needs",
                 )
         loaded[kind] = load_checkpoint(path, kind)
+    if config.merge_observed and "completion" in loaded:
+        from gpp.perception.checkpoint import with_observed_merge
+
+        loaded["completion"] = with_observed_merge(loaded["completion"], paths["completion"])
     segmenter = loaded.get("segmentation")
     if segmenter is not None and config.task in TASK_THRESHOLD:
         segmenter = segmenter.replace(
@@ -269,7 +277,7 @@ def task_cost_config(task_config: Any) -> Any:
 
 # EpisodeConfig fields added after results files were first written: left out of the results key while at
 # their default, so the keys (and resumption) of earlier runs are unchanged
-_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype", "sp_weights")
+_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype", "sp_weights", "merge_observed")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 
 _MOTION_LOCK = threading.Lock()

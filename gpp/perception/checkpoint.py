@@ -232,15 +232,41 @@ def load_segmenter(
     return (lambda clouds: jitted(params, clouds)), params
 
 
+def with_observed_merge(params: CompleterParams, path: str | Path) -> CompleterParams:
+    """The completer of checkpoint `path` with its output merged with the observed segment
+    (CompletionConfig.merge_observed) and the calibration fitted for that, kept in the checkpoint's metadata
+    under "observed_merge" by train/completion_calibrate.py (as the segmenter keeps its one-view
+    temperature); a checkpoint whose config already merges is returned as it is."""
+    if params.config.merge_observed:
+        return params
+    path = Path(path)
+    fitted = read_config(path)[2].get("observed_merge")
+    if not fitted:
+        raise GppError(
+            f"{path / 'config.json'} has no calibration for the observed merge (metadata 'observed_merge'): "
+            "fit one with train/completion_calibrate.py --merge-observed True"
+        )
+    try:
+        names = ("calibration_scale", "calibration_bias", "observed_certainty")
+        settings = {name: float(fitted[name]) for name in names}
+    except (KeyError, TypeError, ValueError) as error:
+        raise GppError(f"malformed 'observed_merge' in {path / 'config.json'}: {error!r}") from error
+    return params.replace(config=dataclasses.replace(params.config, merge_observed=True, **settings))
+
+
 def load_completer(
-    path: str | Path | None = None, task: str = "packing", batched: bool = True
+    path: str | Path | None = None, task: str = "packing", batched: bool = True, merge_observed: bool = False
 ) -> tuple[Callable[[jax.Array], Any], CompleterParams]:
-    """Ready inference from a checkpoint (default: the shipped weights for task).
+    """Ready inference from a checkpoint (default: the shipped weights for task); merge_observed: merged with
+    the observed segment (`with_observed_merge`).
 
     Returns (fn, params): fn(segments (B, n, 3)) -> Completion with a leading batch axis (batched=True), or
     fn(segment (n, 3)) -> Completion (batched=False); jitted.
     """
-    params = load_checkpoint(path or default_weights("completion", task), "completion")
+    path = path or default_weights("completion", task)
+    params = load_checkpoint(path, "completion")
+    if merge_observed:
+        params = with_observed_merge(params, path)
     fn = jax.vmap(complete, in_axes=(None, 0)) if batched else complete
     jitted = jax.jit(fn)
     return (lambda segments: jitted(params, segments)), params

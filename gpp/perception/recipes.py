@@ -88,9 +88,7 @@ def _full() -> Recipe:
         # one view and 0.716 for the DGCNN (docs/perception.md, eighteenth session); --segmentation-backbone
         # dgcnn trains the reference's point network instead
         segmentation=SegmentationConfig.for_task("packing", backbone="heightmap", symmetries=8),
-        # the completion merged with the observed segment (ours; test1 Chamfer 5.07 -> 4.10 mm with the
-        # shipped network, docs/perception.md, nineteenth session); observed_certainty fitted after training
-        completion=CompletionConfig.for_task("packing", merge_observed=True),
+        completion=CompletionConfig.for_task("packing"),
         train_data=data,
         validation_data=dataclasses.replace(data, num_shards=16, seed=1),
         segmentation_training=TrainConfig(steps=12000, batch_size=32, steps_per_call=100, max_seconds=105.0),
@@ -116,7 +114,7 @@ def _cpu() -> Recipe:
             symmetries=8,
             image_widths=(16, 32, 64, 128),
         ),
-        completion=CompletionConfig.for_task("packing", merge_observed=True),  # as the full recipe
+        completion=CompletionConfig.for_task("packing"),
         train_data=data,
         validation_data=dataclasses.replace(data, num_shards=6, seed=1),
         segmentation_training=TrainConfig(

@@ -1,7 +1,6 @@
 """The result files committed under docs/results (the columns the README's tables quote) stay readable by
 the current results reader, and each holds the episodes the docs say it holds."""
 
-import sys
 from pathlib import Path
 
 from gpp.evaluation.results import complete_records, config_key, read_records
@@ -9,7 +8,6 @@ from gpp.perception.checkpoint import perception_weights, weights_digest
 from gpp.perception.success import default_sp_weights
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
-COMPLETER_OF_THE_COLUMNS = "cebec46bef63"  # the fifth session's completer, shipped until the nineteenth
 
 # episodes each file holds, as docs/episodes.md states (session that completed it)
 EPISODES = {
@@ -23,31 +21,13 @@ EPISODES = {
 }
 
 
-def _completer_before_the_merge(out: Path) -> Path:
-    """The completer that perceived every committed column: the shipped parameters with the calibration
-    they had before the nineteenth session's merge with the observed segment (restored from the shipped
-    config's metadata by train/completion_calibrate.py --restore-previous)."""
-    import importlib.util
-
-    script = Path(__file__).resolve().parents[2] / "train" / "completion_calibrate.py"
-    spec = importlib.util.spec_from_file_location("completion_calibrate", script)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["completion_calibrate"] = module
-    spec.loader.exec_module(module)
-    args = module.Args(restore_previous=True, out=out)
-    assert module.main(args) == 0
-    return out
-
-
-def test_committed_result_files_load_with_complete_episodes(tmp_path):
+def test_committed_result_files_load_with_complete_episodes():
     files = sorted(RESULTS.glob("*.jsonl"))
     assert files, f"no result files under {RESULTS}"
     weights = {
-        "completion": weights_digest(_completer_before_the_merge(tmp_path / "completion")),
+        "completion": weights_digest(perception_weights("completion")),
         "segmentation": weights_digest(perception_weights("segmentation", "dgcnn")),
     }
-    assert weights["completion"] == COMPLETER_OF_THE_COLUMNS
-    assert weights_digest(perception_weights("completion")) != COMPLETER_OF_THE_COLUMNS  # the merge is on
     counts = {}
     for path in files:
         episodes, steps = complete_records(read_records(path)[0])
@@ -61,9 +41,8 @@ def test_committed_result_files_load_with_complete_episodes(tmp_path):
         if "sp_weights" in config:  # a non-default SP weight set is named too (gpp eval writes it unnamed)
             name += f"_{config['sp_weights']}"
         assert path.name == f"{name}.jsonl"
-        # every committed column was perceived with the completer before the merge and the "dgcnn" segmenter
-        # set (the default until the eighteenth session), so `gpp eval --segmenter-weights dgcnn
-        # --completer-weights <the restored folder>` resumes it
+        # every committed column was perceived with the shipped completer and the "dgcnn" segmenter set (the
+        # default until the eighteenth session), so `gpp eval --segmenter-weights dgcnn` resumes it
         assert config["perception_weights"] == weights, path.name
         if config["cost"] == "sp":  # and the SP networks by digest (re-keyed in the nineteenth session)
             sp_set = config["sp_weights"]
@@ -73,7 +52,7 @@ def test_committed_result_files_load_with_complete_episodes(tmp_path):
     assert {name: counts.get(name) for name in EPISODES} == EPISODES
 
 
-def test_committed_step_column_resumes_with_the_dgcnn_segmenter(tmp_path):
+def test_committed_step_column_resumes_with_the_dgcnn_segmenter():
     """The gpp eval command that docs/episodes.md gives for the packing Step column, with
     --segmenter-weights dgcnn, keys its episodes exactly as the committed file does (so it resumes it)."""
     from gpp.evaluation.episodes import EpisodeConfig
@@ -81,22 +60,19 @@ def test_committed_step_column_resumes_with_the_dgcnn_segmenter(tmp_path):
     episodes, _ = complete_records(read_records(RESULTS / "packing_test1_step_full.jsonl")[0])
     command = dict(task="packing", cost="step", perception="full", split="test1", iterations=5)
     command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
-    before = str(_completer_before_the_merge(tmp_path / "completion"))
-    dgcnn = EpisodeConfig(**command, segmenter_weights="dgcnn", completer_weights=before).results_config(0)
+    dgcnn = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
     assert config_key(dgcnn) == config_key(episodes[0]["config"])
     assert config_key(EpisodeConfig(**command).results_config(0)) != config_key(episodes[0]["config"])
 
 
-def test_committed_sp_column_resumes_with_its_weight_sets(tmp_path):
+def test_committed_sp_column_resumes_with_its_weight_sets():
     """The same for the SP column (narrow SP set, keyed by the SP networks' digests as well)."""
     from gpp.evaluation.episodes import EpisodeConfig
 
     episodes, _ = complete_records(read_records(RESULTS / "packing_test1_sp_full_narrow.jsonl")[0])
     command = dict(task="packing", cost="sp", perception="full", split="test1", iterations=5)
     command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
-    before = str(_completer_before_the_merge(tmp_path / "completion"))
-    perception = dict(segmenter_weights="dgcnn", completer_weights=before)
-    narrow = EpisodeConfig(**command, **perception, sp_weights="narrow").results_config(0)
+    narrow = EpisodeConfig(**command, segmenter_weights="dgcnn", sp_weights="narrow").results_config(0)
     assert config_key(narrow) == config_key(episodes[0]["config"])
-    default_sp = EpisodeConfig(**command, **perception).results_config(0)
+    default_sp = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
     assert config_key(default_sp) != config_key(episodes[0]["config"])

@@ -155,6 +155,22 @@ def test_results_key_names_the_sp_networks_by_their_digests(tmp_path, monkeypatc
     assert refitted["place"] == default["place"] and refitted["grasp"] != default["grasp"]
 
 
+def test_merge_observed_is_keyed_and_applied_with_the_recorded_calibration():
+    from gpp.perception.checkpoint import perception_weights, read_config
+
+    assert "merge_observed" not in ep.EpisodeConfig(perception="full").results_config(0)
+    merged = ep.EpisodeConfig(perception="gt-seg", merge_observed=True)
+    assert merged.results_config(0)["merge_observed"] is True
+    completer, _ = ep.load_perception(merged)
+    fitted = read_config(perception_weights("completion"))[2]["observed_merge"]
+    assert completer.config.merge_observed
+    assert completer.config.observed_certainty == fitted["observed_certainty"]
+    assert completer.config.calibration_scale == fitted["calibration_scale"]
+    plain, _ = ep.load_perception(ep.EpisodeConfig(perception="gt-seg"))
+    assert not plain.config.merge_observed
+    assert plain.config.calibration_scale != fitted["calibration_scale"]
+
+
 def test_episode_seeds_depend_on_seed_and_index_only():
     seeds = [ep.episode_seed(0, i) for i in range(50)]
     assert len(set(seeds)) == 50

@@ -112,3 +112,24 @@ def test_digest_leaves_out_later_fields_at_their_defaults(tmp_path):
     assert weights_digest(path) == with_fields
     merged = init_completer(dataclasses.replace(TINY_COMP, merge_observed=True))
     assert weights_digest(save_checkpoint(tmp_path / "merged", merged)) != with_fields
+
+
+def test_observed_merge_takes_the_calibration_recorded_in_the_metadata(tmp_path):
+    from gpp.perception.checkpoint import with_observed_merge
+
+    path = save_checkpoint(tmp_path / "comp", init_completer(TINY_COMP))
+    params = load_checkpoint(path)
+    with pytest.raises(GppError, match="no calibration for the observed merge"):
+        with_observed_merge(params, path)
+    fitted = {"calibration_scale": 1.2, "calibration_bias": -0.5, "observed_certainty": 0.97}
+    path = save_checkpoint(tmp_path / "comp", init_completer(TINY_COMP), {"observed_merge": fitted})
+    merged = with_observed_merge(load_checkpoint(path), path)
+    assert merged.config == dataclasses.replace(TINY_COMP, merge_observed=True, **fitted)
+    assert with_observed_merge(merged, path) is merged
+    fn, loaded = load_completer(path, merge_observed=True)
+    assert loaded.config.merge_observed
+    out = fn(jnp.zeros((2, TINY_COMP.num_points_in, 3)) + jnp.float32([0.4, 0.0, -0.05]))
+    assert out.observed.shape == (2, TINY_COMP.num_points_out)
+    save_checkpoint(path, init_completer(TINY_COMP), {"observed_merge": {"calibration_scale": 1.0}})
+    with pytest.raises(GppError, match="malformed 'observed_merge'"):
+        with_observed_merge(load_checkpoint(path), path)
