@@ -23,6 +23,13 @@ from gpp.errors import GppError, unknown_name
 from gpp.frames import TABLE_Z, WORKSPACE_X, WORKSPACE_Y
 
 SOURCES = ("sim", "synthetic")
+# Said when a spawn pool broke before any shard of the call was written: the usual cause is a script that
+# calls the generator at import time, so that every spawned worker (it imports the main module again) fails.
+SPAWN_HINT = (
+    "the worker processes died before writing any shard (their traceback is printed above); with workers > 1 "
+    "the workers are spawned and import the calling script again, so a script must call the generator under "
+    '`if __name__ == "__main__":` (or pass workers=1)'
+)
 FORMAT_VERSION = 1
 # Camera of DESIGN.md (reference code), for the synthetic source only; the simulator source uses gpp.sensor.
 _IMAGE_SIZE, _FOCAL_PX, _PRINCIPAL_PX, _CAMERA_HEIGHT = 128, 220.0, 64.0, 0.70
@@ -329,16 +336,21 @@ def generate_dataset(
             return directory
         previous = os.environ.get("JAX_PLATFORMS")
         os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
+        written = [0]  # shards written by this call
+
+        def advance() -> None:
+            written[0] += 1
+            bar.advance(task)
+
         try:
             while todo:
-                todo = _run_pool(
-                    config, directory, todo, attempts, workers, lambda: bar.advance(task), deadline
-                )
+                todo = _run_pool(config, directory, todo, attempts, workers, advance, deadline)
                 attempts_file.write_text(json.dumps(attempts) + "\n")
                 if any(a > max_attempts for a in attempts.values()):
+                    hint = "" if written[0] else f"; {SPAWN_HINT}"
                     raise GppError(
                         f"data generation in {directory} failed {max_attempts} times on a shard; "
-                        f"attempts: {attempts}"
+                        f"attempts: {attempts}{hint}"
                     )
         finally:
             if previous is None:

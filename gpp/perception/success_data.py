@@ -411,7 +411,11 @@ def generate_sp_datasets(
                 advance(_write_shard((config, str(directory), index, 0)))
             return directories
         from concurrent.futures import ProcessPoolExecutor, as_completed
+        from concurrent.futures.process import BrokenProcessPool
 
+        from gpp.perception.data import SPAWN_HINT
+
+        written = 0
         previous = os.environ.get("JAX_PLATFORMS")
         os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
         try:
@@ -421,6 +425,16 @@ def generate_sp_datasets(
                 for future in as_completed(futures):
                     try:
                         advance(future.result())
+                        written += 1
+                    except BrokenProcessPool as error:  # every shard left fails with it: stop here
+                        if not written:
+                            raise GppError(f"SP data generation failed: {SPAWN_HINT}") from error
+                        # as a failed shard: the shards written are kept, the rest left missing
+                        print(
+                            f"SP data: a worker process died ({error}) after {written} shards; the "
+                            f"{len(queue) - written} left are missing (run again to resume)"
+                        )
+                        break
                     except Exception as error:  # a failed shard is left missing; the others are kept
                         print(f"SP data shard failed: {error!r}")
                     if deadline is not None and time.monotonic() > deadline:
