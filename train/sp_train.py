@@ -30,6 +30,9 @@ class Args:
     shards: tuple[int, int, int, int] | None = None  # override shards of train, val, test1, test2
     grasp_steps: int | None = None
     place_steps: int | None = None
+    # what the grasp network predicts: judge (the simulator's grasp judge) or antipodal (the paper's G_i)
+    grasp_label: str | None = None
+    networks: tuple[str, ...] = ("grasp", "place")  # the networks to train (e.g. only grasp)
 
 
 def main(args: Args) -> int:
@@ -41,6 +44,7 @@ def main(args: Args) -> int:
             ("segmenter", args.segmenter),
             ("data_budget_s", args.data_budget_s),
             ("shards", args.shards),
+            ("grasp_label", args.grasp_label),
         )
         if v is not None
     }
@@ -53,7 +57,14 @@ def main(args: Args) -> int:
         recipe = dataclasses.replace(
             recipe, place_train=dataclasses.replace(recipe.place_train, steps=args.place_steps)
         )
-    report = run_sp_recipe(recipe, args.data_dir, args.out, args.workers, train_seconds=args.train_seconds)
+    report = run_sp_recipe(
+        recipe,
+        args.data_dir,
+        args.out,
+        args.workers,
+        train_seconds=args.train_seconds,
+        networks=args.networks,
+    )
     print(report["table"])
     print(f"done in {report['seconds']:.0f} s; weights under {args.out / 'weights'}")
     return 0

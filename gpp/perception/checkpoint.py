@@ -186,8 +186,9 @@ def perception_weights(kind: str, weights: str = "default", task: str = "packing
     )
 
 
-# completion config fields added in the nineteenth session, with their defaults (see weights_digest)
-_ADDED_LATER = {"merge_observed": False, "observed_certainty": 1.0}
+# config fields added after the first digests, with their defaults (see weights_digest): the completer's
+# observed merge (nineteenth session), the SP networks' label (twentieth)
+_ADDED_LATER = {"merge_observed": False, "observed_certainty": 1.0, "label": "judge"}
 
 
 def weights_digest(path: str | Path) -> str:

@@ -39,6 +39,13 @@ PLACE_POINTS = 1024  # DESIGN.md "SP networks"
 MIN_GRASP_POINTS = 8
 FORMAT_VERSION = 1
 COMPUTE_DTYPES = ("float32", "bfloat16")
+# What a network predicts (ours; the SP dataset's label it was trained on). "judge": the ground-truth judge of
+# its kind, the dataset's <kind>_label (grasp: the simulator's grasp judge,
+# `gpp.geometry.judges.judge_grasps`: exactly one true object in the closing region, no hand contact,
+# antipodal on the true cloud; place: the physics judge), which the SP issue asks for. "antipodal" (grasp
+# networks): the antipodal part of that judge alone, the dataset's grasp_antipodal: the paper's event G_i of
+# Eq. 6 ("the i-th grasp is antipodal"), with collisions left to the planner's feasibility test.
+LABELS = {"grasp": ("judge", "antipodal"), "place": ("judge",)}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,10 +63,13 @@ class SuccessConfig:
     # Inference setting, ours: "bfloat16" multiplies in bfloat16 with float32 accumulation (the stored
     # parameters stay float32); `with_compute_dtype` switches a loaded network.
     compute_dtype: str = "float32"
+    label: str = "judge"  # what it predicts: LABELS (label_key names the dataset field)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
             raise unknown_name("SP network kind", self.kind, KINDS)
+        if self.label not in LABELS[self.kind]:
+            raise unknown_name(f"SP {self.kind} label", self.label, LABELS[self.kind])
         if self.compute_dtype not in COMPUTE_DTYPES:
             raise unknown_name("SP compute dtype", self.compute_dtype, COMPUTE_DTYPES)
         if self.num_points < 1 or self.temperature <= 0 or self.input_unit <= 0:
@@ -76,6 +86,11 @@ class SuccessConfig:
             else {"num_points": PLACE_POINTS, "input_unit": 0.1, "min_points": 0}
         )
         return cls(kind=kind, **{**defaults, **overrides})
+
+
+def label_key(config: SuccessConfig) -> str:
+    """The SP dataset field (`gpp.perception.success_data`) holding what a network of config predicts."""
+    return "grasp_antipodal" if config.label == "antipodal" else f"{config.kind}_label"
 
 
 class SuccessNet(nnx.Module):

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from gpp.errors import GppError, unknown_name
-from gpp.perception.success import SuccessConfig, save_success
+from gpp.perception.success import KINDS, SuccessConfig, label_key, save_success
 from gpp.perception.success_data import SPDataConfig, generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_training import calibrate, train_success
@@ -43,6 +43,9 @@ class SPRecipe:
     # without it: grasp training loss 0.10 against val AUROC 0.75, an overfit net that needed T = 2.75)
     early_stopping: bool = True
     seed: int = 0
+    # what the grasp network learns to predict (`gpp.perception.success.LABELS`): "judge", the simulator's
+    # grasp judge (the SP issue's label), or "antipodal", the antipodal part alone (the paper's G_i)
+    grasp_label: str = "judge"
 
     def data_config(self, split: str) -> SPDataConfig:
         """The SPDataConfig of one of SPLITS (val: the train objects in other scenes)."""
@@ -139,10 +142,15 @@ def run_sp_recipe(
     workers: int = 1,
     progress: bool = True,
     train_seconds: float | None = None,
+    networks: tuple[str, ...] = KINDS,
 ) -> dict:
-    """Generate (or resume) the four datasets under data_dir, train both networks on train, calibrate them
-    on val, write out_dir/weights/sp_{grasp,place}/default/ and out_dir/eval/ (report.json, table.md,
-    reliability PNGs). train_seconds: time budget of each network's training. Returns the report."""
+    """Generate (or resume) the four datasets under data_dir, train the networks (grasp, place, or those
+    named in `networks`) on train, calibrate them on val, write out_dir/weights/sp_{grasp,place}/default/ and
+    out_dir/eval/ (report.json, table.md, reliability PNGs). train_seconds: time budget of each network's
+    training. Returns the report."""
+    for kind in networks:
+        if kind not in KINDS:
+            raise unknown_name("SP network", kind, KINDS)
     start = time.perf_counter()
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     jobs = [(data_dir / split, recipe.data_config(split)) for split in SPLITS]
@@ -154,12 +162,15 @@ def run_sp_recipe(
         print(f"SP data ({data_seconds:.0f} s): {counts}")
     models, training = {}, {}
     for kind, model_config, train_config in (
-        ("grasp", recipe.grasp_model, recipe.grasp_train),
+        ("grasp", dataclasses.replace(recipe.grasp_model, label=recipe.grasp_label), recipe.grasp_train),
         ("place", recipe.place_model, recipe.place_train),
     ):
+        if kind not in networks:
+            continue
+        key = label_key(model_config)
         inputs = datasets["train"][f"{kind}_inputs"]
-        labels = datasets["train"][f"{kind}_label"]
-        if len(labels) == 0 or len(datasets["val"][f"{kind}_label"]) == 0:
+        labels = datasets["train"][key]
+        if len(labels) == 0 or len(datasets["val"][key]) == 0:
             raise GppError(
                 f"no {kind} samples in {data_dir / 'train'} or {data_dir / 'val'}: generate more data"
             )
@@ -167,7 +178,7 @@ def run_sp_recipe(
         model_config = dataclasses.replace(model_config, num_points=int(inputs.shape[1]))
         if train_seconds is not None:
             train_config = dataclasses.replace(train_config, max_seconds=train_seconds)
-        val = (datasets["val"][f"{kind}_inputs"], datasets["val"][f"{kind}_label"])
+        val = (datasets["val"][f"{kind}_inputs"], datasets["val"][key])
         params, info = train_success(
             model_config,
             train_config,
@@ -182,6 +193,7 @@ def run_sp_recipe(
             "task": recipe.task,
             "train_samples": counts["train"][kind],
             "val_samples": counts["val"][kind],
+            "label": model_config.label,
             "train_positive_rate": float(labels.mean()),
             "steps": info["steps"],
             "selected_step": info.get("selected_step"),
@@ -231,7 +243,7 @@ def recalibrate_sp_set(
         path = default_sp_weights(kind, task, weights)
         params = load_success(path, kind)
         _, metadata = read_success_config(path)
-        labels = dataset[f"{kind}_label"]
+        labels = dataset[label_key(params.config)]
         if len(labels) == 0:
             raise GppError(f"no {kind} samples in {data_dir}: generate more data")
         refitted = calibrate(params, dataset[f"{kind}_inputs"], labels)

@@ -285,3 +285,77 @@ def test_recalibrating_a_weight_set_refits_only_the_temperatures(tmp_path, monke
     (data / "dataset.json").write_text(json.dumps({"split": "test1", "num_shards": 1}))
     with pytest.raises(GppError, match="held-out samples of the train"):
         recalibrate_sp_set(data, out)
+
+
+def test_label_choices_and_their_dataset_fields():
+    from gpp.perception.success import label_key
+
+    assert label_key(SuccessConfig.for_kind("grasp")) == "grasp_label"
+    assert label_key(SuccessConfig.for_kind("grasp", label="antipodal")) == "grasp_antipodal"
+    assert label_key(SuccessConfig.for_kind("place")) == "place_label"
+    with pytest.raises(GppError, match="judge"):
+        SuccessConfig.for_kind("place", label="antipodal")
+    with pytest.raises(GppError, match="antipodal"):
+        SuccessConfig.for_kind("grasp", label="stable")
+
+
+def _fake_sp_split(directory, config, rng, n_grasp=48, n_place=12):
+    """An SP dataset directory with the manifest `generate_sp_datasets` expects and random samples whose
+    antipodal flags differ from the judge's labels."""
+    import json
+
+    from gpp.perception.success_data import _config_json
+
+    directory.mkdir(parents=True)
+    (directory / "dataset.json").write_text(json.dumps(_config_json(config)))
+    for index in range(config.num_shards):
+        antipodal = rng.random(n_grasp) < 0.6
+        np.savez(
+            directory / f"shard_{index:05d}.npz",
+            grasp_inputs=rng.normal(0, 0.02, (n_grasp, 128, 3)).astype(np.float32),
+            grasp_label=antipodal & (rng.random(n_grasp) < 0.3),
+            grasp_antipodal=antipodal,
+            place_inputs=rng.normal(0, 0.05, (n_place, 64, 3)).astype(np.float32),
+            place_label=rng.random(n_place) < 0.4,
+        )
+
+
+def test_a_grasp_network_of_the_antipodal_label_trains_and_scores_on_it(tmp_path):
+    from gpp.perception.success import read_success_config
+    from gpp.perception.success_data import load_sp_dataset
+    from gpp.perception.success_recipes import SPLITS, get_recipe, run_sp_recipe
+
+    recipe = get_recipe("tiny", grasp_label="antipodal")
+    rng = np.random.default_rng(4)
+    for split in SPLITS:
+        _fake_sp_split(tmp_path / "data" / split, recipe.data_config(split), rng)
+    report = run_sp_recipe(recipe, tmp_path / "data", tmp_path / "out", progress=False, networks=("grasp",))
+    grasp_dir = tmp_path / "out" / "weights" / "sp_grasp" / "default"
+    config, metadata = read_success_config(grasp_dir)
+    train = load_sp_dataset(tmp_path / "data" / "train")
+    assert config.label == metadata["label"] == "antipodal"
+    assert metadata["train_positive_rate"] == pytest.approx(train["grasp_antipodal"].mean())
+    assert not (tmp_path / "out" / "weights" / "sp_place").exists()
+    assert set(report["scores"]) == {"grasp"}
+    test1 = load_sp_dataset(tmp_path / "data" / "test1")
+    scored = report["scores"]["grasp"]["test1"]
+    assert scored["positive_rate"] == pytest.approx(test1["grasp_antipodal"].mean())
+    assert test1["grasp_antipodal"].mean() != pytest.approx(test1["grasp_label"].mean())
+    with pytest.raises(GppError, match="valid"):
+        run_sp_recipe(recipe, tmp_path / "data", tmp_path / "out", progress=False, networks=("hand",))
+
+
+def test_the_label_field_leaves_the_digest_of_judge_networks_alone(tmp_path):
+    import json
+
+    from gpp.perception.checkpoint import weights_digest
+
+    config = SuccessConfig.for_kind("grasp", **SMALL)
+    path = save_success(tmp_path / "g", init_success(config, seed=2))
+    with_field = weights_digest(path)
+    document = json.loads((path / "config.json").read_text())
+    assert document["config"].pop("label") == "judge"
+    (path / "config.json").write_text(json.dumps(document))
+    assert weights_digest(path) == with_field
+    antipodal = dataclasses.replace(config, label="antipodal")
+    assert weights_digest(save_success(tmp_path / "a", init_success(antipodal, seed=2))) != with_field
