@@ -6,7 +6,8 @@
 #               PERCEPTION_RESUME=assets/weights continues from the shipped weights; PERCEPTION_ARGS adds
 #               arguments of train/perception_train.py, e.g. "--shape-steps 100000") -> $OUT/seg, $OUT/comp
 #   sp          generate SP data with the shipped perception weights and train both SP networks
-#               (train/sp_train.py --recipe $SP_RECIPE, default full; SP_DATA_S, SP_TRAIN_S, SP_TEST_DATA)
+#               (train/sp_train.py --recipe $SP_RECIPE, default full; SP_DATA_S, SP_TRAIN_S, SP_TEST_DATA;
+#               SP_ARGS adds arguments, e.g. "--grasp-label antipodal --networks grasp")
 #               -> $OUT/spg, $OUT/spp params, $OUT/sp_meta.tar.gz; the new
 #               networks replace the shipped ones for the later stages of the call (SP_INSTALL=0: not)
 #   perception_speed  inference speed of the shipped perception networks -> $OUT/perception_speed_<symmetries>.json
@@ -63,7 +64,7 @@ fi
 if [[ $stages == *" sp "* ]]; then
   XLA_PYTHON_CLIENT_MEM_FRACTION=0.7 timeout "$(left)" python3 train/sp_train.py --recipe "${SP_RECIPE:-full}" \
     --workers "$(nproc)" --data-dir /tmp/spdata --out /tmp/sp --data-budget-s "${SP_DATA_S:-230}" \
-    --train-seconds "${SP_TRAIN_S:-60}" 2>&1 | quiet | tee "$OUT/sp_job.log" | tail -40
+    --train-seconds "${SP_TRAIN_S:-60}" ${SP_ARGS:-} 2>&1 | quiet | tee "$OUT/sp_job.log" | tail -40
   flatten /tmp/sp/weights/sp_grasp/default "$OUT/spg"
   flatten /tmp/sp/weights/sp_place/default "$OUT/spp"
   cp /tmp/sp/eval/*.json "$OUT/spg/" 2>/dev/null
