@@ -151,6 +151,8 @@ def run_sp_recipe(
     for kind in networks:
         if kind not in KINDS:
             raise unknown_name("SP network", kind, KINDS)
+    # checked before the data: an unknown label fails here, not after an hour of generation
+    grasp_model = dataclasses.replace(recipe.grasp_model, label=recipe.grasp_label)
     start = time.perf_counter()
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     jobs = [(data_dir / split, recipe.data_config(split)) for split in SPLITS]
@@ -162,7 +164,7 @@ def run_sp_recipe(
         print(f"SP data ({data_seconds:.0f} s): {counts}")
     models, training = {}, {}
     for kind, model_config, train_config in (
-        ("grasp", dataclasses.replace(recipe.grasp_model, label=recipe.grasp_label), recipe.grasp_train),
+        ("grasp", grasp_model, recipe.grasp_train),
         ("place", recipe.place_model, recipe.place_train),
     ):
         if kind not in networks:

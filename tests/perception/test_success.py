@@ -343,6 +343,9 @@ def test_a_grasp_network_of_the_antipodal_label_trains_and_scores_on_it(tmp_path
     assert test1["grasp_antipodal"].mean() != pytest.approx(test1["grasp_label"].mean())
     with pytest.raises(GppError, match="valid"):
         run_sp_recipe(recipe, tmp_path / "data", tmp_path / "out", progress=False, networks=("hand",))
+    with pytest.raises(GppError, match="antipodal, judge"):  # before any data is read or generated
+        run_sp_recipe(get_recipe("tiny", grasp_label="stable"), tmp_path / "none", tmp_path / "out")
+    assert not (tmp_path / "none").exists()
 
 
 def test_the_label_field_leaves_the_digest_of_judge_networks_alone(tmp_path):
