@@ -4,6 +4,8 @@
 Examples:
   python eval/success_prediction.py --data-dir data/sp --out runs/sp_eval          # shipped weights
   python eval/success_prediction.py --weights runs/sp/weights --data-dir data/sp --generate-shards 4 4 4 4
+  python eval/success_prediction.py --weights runs/sp20_antipodal/weights --networks grasp \
+      --grasp-label judge --data-dir data/sp20   # an antipodal-trained grasp network on the judge's labels
 The datasets are SP datasets (gpp.perception.success_data) under DATA_DIR/{train,val,test1,test2}; with
 --generate-shards missing ones are generated (or resumed) with the full pipeline first.
 """
@@ -18,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 import gpp  # noqa: F401  (process flags before jax)
-from gpp.errors import GppError
+from gpp.errors import GppError, unknown_name
 from gpp.perception.checkpoint import WEIGHTS_DIR
-from gpp.perception.success import load_success, predict
+from gpp.perception.success import KINDS, load_success, predict
 from gpp.perception.success_data import generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_recipes import SPLITS, get_recipe
@@ -34,6 +36,10 @@ class Args:
     generate_shards: tuple[int, int, int, int] | None = None  # generate missing datasets: shards per split
     workers: int = 1
     max_train_samples: int = 20000  # evaluate train accuracy on at most this many samples (seeded subset)
+    networks: tuple[str, ...] = ("grasp", "place")  # the networks to score (e.g. only grasp)
+    # score the grasp network against this label instead of its own (config.label): judge (the simulator's
+    # grasp judge) or antipodal (the antipodal part alone), e.g. an antipodal-trained network on the judge's
+    grasp_label: str | None = None
 
 
 def _speed(params, inputs: np.ndarray, repeats: int = 3) -> dict:
@@ -68,7 +74,13 @@ def main(args: Args) -> int:
     if args.generate_shards is not None:
         recipe = get_recipe("full", shards=args.generate_shards)
         generate_sp_datasets([(args.data_dir / s, recipe.data_config(s)) for s in SPLITS], args.workers)
-    models = {k: load_success(args.weights / f"sp_{k}" / "default", k) for k in ("grasp", "place")}
+    for kind in args.networks:
+        if kind not in KINDS:
+            raise unknown_name("SP network", kind, KINDS)
+    models = {k: load_success(args.weights / f"sp_{k}" / "default", k) for k in args.networks}
+    if args.grasp_label is not None and "grasp" in models:
+        grasp = models["grasp"]
+        models["grasp"] = grasp.replace(config=dataclasses.replace(grasp.config, label=args.grasp_label))
     datasets = {}
     for split in ("train", "test1", "test2"):
         try:
@@ -79,7 +91,7 @@ def main(args: Args) -> int:
         raise GppError(f"no SP datasets under {args.data_dir} (pass --generate-shards to make them)")
     if "train" in datasets:
         rng = np.random.default_rng(0)
-        for kind in ("grasp", "place"):
+        for kind in models:
             n = len(datasets["train"][f"{kind}_label"])
             if n > args.max_train_samples:
                 keep = np.sort(rng.choice(n, args.max_train_samples, replace=False))
@@ -98,7 +110,8 @@ def main(args: Args) -> int:
                 f"{1e6 * s['loop_s_per_sample']:.1f} us/sample, ratio {s['ratio']:.1f}x"
             )
     (args.out / "speed.json").write_text(json.dumps(speed, indent=2) + "\n")
-    print(f"wrote {args.out}/report.json, table.md, reliability_grasp.png, reliability_place.png")
+    plots = ", ".join(f"reliability_{kind}.png" for kind in models)
+    print(f"wrote {args.out}/report.json, table.md, {plots}")
     return 0
 
 

@@ -1,0 +1,57 @@
+"""eval/success_prediction.py scores the networks named by --networks, each on its own label unless
+--grasp-label names the other one."""
+
+import json
+
+import numpy as np
+import pytest
+from _eval_scripts import load_eval_script
+
+from gpp.errors import GppError
+from gpp.perception.success import SuccessConfig, init_success, save_success
+
+SMALL = {"encoder_widths1": (8, 16), "encoder_widths2": (16, 32), "head_widths": (32,)}
+
+
+def _dataset(directory, rng, n=40):
+    directory.mkdir(parents=True)
+    (directory / "dataset.json").write_text(json.dumps({"num_shards": 1}))
+    antipodal = rng.random(n) < 0.6
+    np.savez(
+        directory / "shard_00000.npz",
+        grasp_inputs=rng.normal(0, 0.02, (n, 128, 3)).astype(np.float32),
+        grasp_label=antipodal & (rng.random(n) < 0.3),
+        grasp_antipodal=antipodal,
+        place_inputs=np.zeros((0, 64, 3), np.float32),
+        place_label=np.zeros(0, bool),
+    )
+
+
+def test_grasp_network_scored_on_its_own_label_or_the_named_one(tmp_path):
+    script = load_eval_script("success_prediction")
+    rng = np.random.default_rng(8)
+    for split in ("test1", "test2"):
+        _dataset(tmp_path / "data" / split, rng)
+    config = SuccessConfig.for_kind("grasp", label="antipodal", **SMALL)
+    save_success(tmp_path / "weights" / "sp_grasp" / "default", init_success(config, seed=3))
+    want = {}
+    for label in ("antipodal", "judge"):
+        data = np.load(tmp_path / "data" / "test1" / "shard_00000.npz")
+        want[label] = data["grasp_antipodal" if label == "antipodal" else "grasp_label"].mean()
+    for grasp_label, expected in ((None, want["antipodal"]), ("judge", want["judge"])):
+        out = tmp_path / f"out_{grasp_label}"
+        args = script.Args(
+            data_dir=tmp_path / "data",
+            weights=tmp_path / "weights",
+            out=out,
+            networks=("grasp",),
+            grasp_label=grasp_label,
+        )
+        assert script.main(args) == 0
+        report = json.loads((out / "report.json").read_text())
+        assert set(report["scores"]) == {"grasp"}
+        assert report["scores"]["grasp"]["test1"]["positive_rate"] == pytest.approx(expected)
+        assert (out / "reliability_grasp.png").is_file()
+    assert want["antipodal"] != pytest.approx(want["judge"])
+    with pytest.raises(GppError, match="valid SP networks"):
+        script.main(script.Args(data_dir=tmp_path / "data", weights=tmp_path / "weights", networks=("hand",)))
