@@ -38,5 +38,6 @@ def test_unguarded_script_gets_the_reason(tmp_path, body):
         timeout=300,
     )
     assert run.returncode != 0
-    last = run.stderr.strip().splitlines()[-1]
-    assert "GppError" in last and '__name__ == "__main__"' in last, run.stderr[-2000:]
+    # the error's line (a resource-tracker warning about the dead workers may follow it)
+    errors = [line for line in run.stderr.splitlines() if line.startswith("gpp.errors.GppError")]
+    assert errors and '__name__ == "__main__"' in errors[-1], run.stderr[-2000:]
