@@ -58,8 +58,10 @@ class Args:
     """Compute dtype of the sp cost's networks: float32, or bfloat16 (products in bfloat16 with float32
     accumulation: several times faster on CPUs with AMX and on GPUs, probabilities within about 1e-3)."""
     sp_weights: str = "default"
-    """Shipped weight set of the sp cost's networks: default (the reference widths) or narrow (ours: a PCN
-    encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU)."""
+    """The sp cost's networks: a shipped weight set, default (the reference widths) or narrow (ours: a PCN
+    encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU), or a
+    folder of one's own as train/sp_train.py writes it (OUT/weights: sp_grasp/ and/or sp_place/; a network it
+    lacks is the shipped default's)."""
     segmenter_weights: str = "default"
     """Segmentation network of --perception full: a shipped set (default: the height-map segmenter; dgcnn:
     the point network that perceived the committed docs/results columns) or a checkpoint folder."""

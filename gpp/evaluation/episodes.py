@@ -92,8 +92,10 @@ class EpisodeConfig:
     # the "sp" cost's networks compute in this dtype (gpp.perception.success.COMPUTE_DTYPES; bfloat16:
     # bfloat16 products with float32 accumulation, several times faster on CPUs with AMX and on GPUs)
     sp_dtype: str = "float32"
-    # the "sp" cost's shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the reference
-    # widths, or "narrow", ours: 16x fewer operations per grasp point)
+    # the "sp" cost's networks: a shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the
+    # reference widths, or "narrow", ours: 16x fewer operations per grasp point) or a folder of one's own
+    # (`sp_weight_paths`: sp_grasp/ and/or sp_place/ checkpoints; a network it lacks is the shipped one's).
+    # Keyed by the networks' digests (sp_networks); a folder's path is not part of the key
     sp_weights: str = "default"
     # the perception networks that the mode runs (full: both, gt_seg: the completer): a shipped set of
     # gpp.perception.checkpoint.WEIGHT_SETS ("default"; the segmenter also "dgcnn") or a checkpoint folder.
@@ -129,7 +131,9 @@ class EpisodeConfig:
         if self.sp_dtype not in COMPUTE_DTYPES:
             raise unknown_name("SP compute dtype", self.sp_dtype, COMPUTE_DTYPES)
         if self.sp_weights not in SP_WEIGHT_SETS:
-            raise unknown_name("SP weight set", self.sp_weights, SP_WEIGHT_SETS)
+            from gpp.perception.success import sp_weight_paths
+
+            sp_weight_paths(self.task, self.sp_weights)  # a folder of one's own, or GppError naming the sets
         if self.cloud_points < 16:
             raise GppError(f"cloud_points must be >= 16, got {self.cloud_points}")
 
@@ -157,6 +161,10 @@ class EpisodeConfig:
             out["perception_weights"] = {kind: weights_digest(path) for kind, path in paths.items()}
         if self.cost == "sp":  # the sp cost's networks by digest too: a refitted temperature starts anew
             out["sp_networks"] = {kind: weights_digest(path) for kind, path in self.sp_weight_paths().items()}
+        from gpp.perception.success import SP_WEIGHT_SETS
+
+        if out.get("sp_weights") not in (None, *SP_WEIGHT_SETS):  # a folder: named by the digests above only
+            out.pop("sp_weights")
         out["task_weight"] = self.goal_weight()
         out["seed"] = int(seed)
         return out
@@ -171,10 +179,10 @@ class EpisodeConfig:
         return {kind: perception_weights(kind, names[kind], self.task) for kind in kinds}
 
     def sp_weight_paths(self) -> dict[str, Path]:
-        """Checkpoint folder of each SP network ("grasp", "place") of the set sp_weights for this task."""
-        from gpp.perception.success import KINDS, default_sp_weights
+        """Checkpoint folder of each SP network ("grasp", "place") of sp_weights for this task."""
+        from gpp.perception.success import sp_weight_paths
 
-        return {kind: default_sp_weights(kind, self.task, self.sp_weights) for kind in KINDS}
+        return sp_weight_paths(self.task, self.sp_weights)
 
     def task_config(self) -> Any:
         from gpp.tasks import get_task

@@ -314,6 +314,30 @@ def default_sp_weights(kind: str, task: str = "packing", weights: str = "default
     return task_dir if (task_dir / "config.json").is_file() else WEIGHTS_DIR / WEIGHT_DIRS[kind] / "default"
 
 
+def sp_weight_paths(task: str = "packing", weights: str = "default") -> dict[str, Path]:
+    """Checkpoint folder of each SP network ("grasp", "place") for `weights`: a shipped set of SP_WEIGHT_SETS,
+    or a folder of one's own laid out as `train/sp_train.py --out OUT` writes it (OUT/weights: sp_grasp/ and
+    sp_place/, each with a <task> or default checkpoint). A network the folder does not hold is the shipped
+    default set's (e.g. a folder with only a retrained grasp network). GppError when `weights` is neither."""
+    if weights in SP_WEIGHT_SETS:
+        return {kind: default_sp_weights(kind, task, weights) for kind in KINDS}
+    folder = Path(weights)
+    found = {}
+    for kind in KINDS:
+        for sub in (task, "default"):
+            candidate = folder / WEIGHT_DIRS[kind] / sub
+            if (candidate / "config.json").is_file():
+                found[kind] = candidate
+                break
+    if not found:
+        raise GppError(
+            f"unknown SP weight set {weights!r}: valid SP weight sets: {', '.join(SP_WEIGHT_SETS)}, or a "
+            f"folder holding {WEIGHT_DIRS['grasp']}/<{task}|default> or "
+            f"{WEIGHT_DIRS['place']}/<{task}|default> checkpoints (train/sp_train.py's OUT/weights)"
+        )
+    return {kind: found.get(kind, default_sp_weights(kind, task)) for kind in KINDS}
+
+
 def _load_predictor(
     kind: str, path: str | Path | None, task: str
 ) -> tuple[Callable[[jax.Array], jax.Array], SuccessParams]:
@@ -344,13 +368,14 @@ def sp_models(
     compute_dtype: str = "float32",
     weights: str = "default",
 ):
-    """The shipped SP networks (the weight set `weights` of SP_WEIGHT_SETS, or the given checkpoint
-    directories) as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs), computing in
-    compute_dtype (`with_compute_dtype`)."""
+    """The SP networks of `weights` (a shipped set of SP_WEIGHT_SETS or a folder: `sp_weight_paths`), or the
+    given checkpoint directories, as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs),
+    computing in compute_dtype (`with_compute_dtype`)."""
     from gpp.costs.sp import SPModels
 
-    grasp = load_success(grasp_path or default_sp_weights("grasp", task, weights), "grasp")
-    place = load_success(place_path or default_sp_weights("place", task, weights), "place")
+    paths = sp_weight_paths(task, weights)
+    grasp = load_success(grasp_path or paths["grasp"], "grasp")
+    place = load_success(place_path or paths["place"], "place")
     if compute_dtype != "float32":
         grasp, place = with_compute_dtype(grasp, compute_dtype), with_compute_dtype(place, compute_dtype)
     return SPModels(

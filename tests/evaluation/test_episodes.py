@@ -155,6 +155,35 @@ def test_results_key_names_the_sp_networks_by_their_digests(tmp_path, monkeypatc
     assert refitted["place"] == default["place"] and refitted["grasp"] != default["grasp"]
 
 
+def test_sp_weights_may_be_a_folder_of_ones_own(tmp_path):
+    """train/sp_train.py's OUT/weights with only a grasp network: that one, the shipped place network; the
+    results key names both by digest and not by the folder's path, so a copy elsewhere resumes the same."""
+    import gpp.perception.success as success
+    from gpp.perception.checkpoint import weights_digest
+
+    config = success.SuccessConfig.for_kind(
+        "grasp", label="antipodal", encoder_widths1=(8, 16), encoder_widths2=(16, 32), head_widths=(32,)
+    )
+    mine = tmp_path / "weights" / "sp_grasp" / "default"
+    success.save_success(mine, success.init_success(config, seed=4))
+    episodes = ep.EpisodeConfig(cost="sp", sp_weights=str(tmp_path / "weights"))
+    paths = episodes.sp_weight_paths()
+    assert paths == {"grasp": mine, "place": success.default_sp_weights("place")}
+    key = episodes.results_config(0)
+    assert "sp_weights" not in key
+    assert key["sp_networks"]["grasp"] == weights_digest(mine)
+    shipped = ep.EpisodeConfig(cost="sp").results_config(0)["sp_networks"]
+    assert key["sp_networks"]["place"] == shipped["place"]
+    shutil.copytree(tmp_path / "weights", tmp_path / "copy")
+    assert ep.EpisodeConfig(cost="sp", sp_weights=str(tmp_path / "copy")).results_config(0) == key
+    models = success.sp_models(weights=str(tmp_path / "weights"))
+    assert models.grasp_params.config == config
+    (tmp_path / "empty").mkdir()
+    for name in (str(tmp_path / "empty"), str(tmp_path / "nowhere")):
+        with pytest.raises(GppError, match="valid SP weight sets: default, narrow, or a folder"):
+            ep.EpisodeConfig(cost="sp", sp_weights=name)
+
+
 def test_merge_observed_is_keyed_and_applied_with_the_recorded_calibration():
     from gpp.perception.checkpoint import perception_weights, read_config
 
