@@ -162,16 +162,20 @@ SP_MODELS = ("shipped", "narrow", "standin")
 
 def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | None:
     """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (the default
-    weight set), "narrow" -> the shipped narrow set, both computing in compute_dtype (GppError naming the
-    missing file); "standin" -> None (`standin_sp`)."""
-    if name not in SP_MODELS:
-        raise unknown_name("SP models", name, SP_MODELS)
+    weight set), "narrow" -> the shipped narrow set, a folder of one's own (as `gpp eval --sp-weights DIR`:
+    `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype (GppError naming the missing
+    file); "standin" -> None (`standin_sp`)."""
+    from pathlib import Path
+
+    if name not in SP_MODELS and not Path(name).is_dir():
+        raise unknown_name("SP models", name, SP_MODELS + ("a folder of SP networks",))
     if name == "standin":
         return None
     from gpp.perception.success import sp_models
 
+    weights = {"narrow": "narrow", "shipped": "default"}.get(name, name)
     try:
-        return sp_models(compute_dtype=compute_dtype, weights="narrow" if name == "narrow" else "default")
+        return sp_models(compute_dtype=compute_dtype, weights=weights)
     except GppError as error:
         raise GppError(
             f"{error} (restore assets/weights, or time the stand-in predictors: --sp standin)"

@@ -59,6 +59,17 @@ def test_sp_models_are_named_and_missing_weights_explained(tmp_path, monkeypatch
     for name in ("shipped", "narrow"):
         with pytest.raises(GppError, match="--sp standin"):
             sp_for_benchmark(name)
+    monkeypatch.undo()
+    # a folder of one's own: its grasp network, the shipped place network
+    config = success.SuccessConfig.for_kind(
+        "grasp", encoder_widths1=(8, 16), encoder_widths2=(16, 32), head_widths=(32,)
+    )
+    success.save_success(tmp_path / "mine" / "sp_grasp" / "default", success.init_success(config, seed=1))
+    models = sp_for_benchmark(str(tmp_path / "mine"))
+    assert models.grasp_params.config == config
+    assert models.place_params.config == success.load_success(success.default_sp_weights("place")).config
+    with pytest.raises(GppError, match="valid SP weight sets"):
+        sp_for_benchmark(str(tmp_path))  # a folder without SP networks
 
 
 def test_profile_names_the_sampler_and_the_search():
