@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 import gpp  # noqa: F401  (process flags before jax)
-from gpp.errors import GppError, unknown_name
+from gpp.errors import GppError
 from gpp.perception.checkpoint import WEIGHTS_DIR
-from gpp.perception.success import KINDS, load_success, predict
+from gpp.perception.success import check_kinds, load_success, predict
 from gpp.perception.success_data import generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_recipes import SPLITS, get_recipe
@@ -74,9 +74,7 @@ def main(args: Args) -> int:
     if args.generate_shards is not None:
         recipe = get_recipe("full", shards=args.generate_shards)
         generate_sp_datasets([(args.data_dir / s, recipe.data_config(s)) for s in SPLITS], args.workers)
-    for kind in args.networks:
-        if kind not in KINDS:
-            raise unknown_name("SP network", kind, KINDS)
+    check_kinds(args.networks)
     models = {k: load_success(args.weights / f"sp_{k}" / "default", k) for k in args.networks}
     if args.grasp_label is not None and "grasp" in models:
         grasp = models["grasp"]

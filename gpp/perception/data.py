@@ -336,18 +336,15 @@ def generate_dataset(
             return directory
         previous = os.environ.get("JAX_PLATFORMS")
         os.environ["JAX_PLATFORMS"] = "cpu"  # inherited by the spawned workers only
-        written = [0]  # shards written by this call
-
-        def advance() -> None:
-            written[0] += 1
-            bar.advance(task)
-
+        missing_at_start = len(todo)
         try:
             while todo:
-                todo = _run_pool(config, directory, todo, attempts, workers, advance, deadline)
+                todo = _run_pool(
+                    config, directory, todo, attempts, workers, lambda: bar.advance(task), deadline
+                )
                 attempts_file.write_text(json.dumps(attempts) + "\n")
                 if any(a > max_attempts for a in attempts.values()):
-                    hint = "" if written[0] else f"; {SPAWN_HINT}"
+                    hint = "" if len(todo) < missing_at_start else f"; {SPAWN_HINT}"
                     raise GppError(
                         f"data generation in {directory} failed {max_attempts} times on a shard; "
                         f"attempts: {attempts}{hint}"

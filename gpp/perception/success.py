@@ -88,6 +88,13 @@ class SuccessConfig:
         return cls(kind=kind, **{**defaults, **overrides})
 
 
+def check_kinds(kinds: tuple[str, ...] | list[str]) -> None:
+    """GppError naming KINDS for any name in kinds that is not an SP network kind."""
+    for kind in kinds:
+        if kind not in KINDS:
+            raise unknown_name("SP network", kind, KINDS)
+
+
 def label_key(config: SuccessConfig) -> str:
     """The SP dataset field (`gpp.perception.success_data`) holding what a network of config predicts."""
     return "grasp_antipodal" if config.label == "antipodal" else f"{config.kind}_label"

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from gpp.errors import GppError, unknown_name
-from gpp.perception.success import KINDS, SuccessConfig, label_key, save_success
+from gpp.perception.success import KINDS, SuccessConfig, check_kinds, label_key, save_success
 from gpp.perception.success_data import SPDataConfig, generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_training import calibrate, train_success
@@ -148,9 +148,7 @@ def run_sp_recipe(
     named in `networks`) on train, calibrate them on val, write out_dir/weights/sp_{grasp,place}/default/ and
     out_dir/eval/ (report.json, table.md, reliability PNGs). train_seconds: time budget of each network's
     training. Returns the report."""
-    for kind in networks:
-        if kind not in KINDS:
-            raise unknown_name("SP network", kind, KINDS)
+    check_kinds(networks)
     # checked before the data: an unknown label fails here, not after an hour of generation
     grasp_model = dataclasses.replace(recipe.grasp_model, label=recipe.grasp_label)
     start = time.perf_counter()
