@@ -5,6 +5,16 @@
 #               SHAPE_S, UNC_S seconds; the segmenter trains beside the completer, so SEG_S ~ SHAPE_S + UNC_S;
 #               PERCEPTION_RESUME=assets/weights continues from the shipped weights; PERCEPTION_ARGS adds
 #               arguments of train/perception_train.py, e.g. "--shape-steps 100000") -> $OUT/seg, $OUT/comp
+#   completion  the completer alone, resumed from the shipped weights (the shipped segmenter stays): data for
+#               DATA_S seconds, then one training process per variant of $COMPLETION_VARIANTS side by side on the
+#               one GPU, each "coverage weight:shape batch size" (default "1:32"; train/perception_train.py
+#               --coverage-weight, --shape-batch-size), shape for SHAPE_S and uncertainty for UNC_S seconds
+#               (COMPLETION_ARGS adds arguments; COMPLETION_RECIPE=tiny dry-runs the stage on a CPU)
+#               -> $OUT/comp_<i> (config + params, i = the variant's index), $OUT/completion_meta.tar.gz (logs,
+#               training reports and best.txt: the variant with the lowest validation Chamfer distance);
+#               the weights stay under /tmp/completion_<i> on the warm machine, and COMPLETER_INSTALL=best (or an
+#               index) installs one as assets/weights/completion/default for the later stages of this call or of
+#               a later call on the same machine (the sp stage then trains on its completions)
 #   sp          generate SP data with the shipped perception weights and train both SP networks
 #               (train/sp_train.py --recipe $SP_RECIPE, default full; SP_DATA_S, SP_TRAIN_S, SP_TEST_DATA;
 #               SP_ARGS adds arguments, e.g. "--grasp-label antipodal --networks grasp")
@@ -53,6 +63,46 @@ flatten() {  # flatten <checkpoint dir> <target dir>: config.json + params (spli
   fi
 }
 
+if [[ $stages == *" completion "* ]]; then
+  recipe=${COMPLETION_RECIPE:-full}
+  resume=assets/weights
+  [ "$recipe" = full ] || resume=""  # the tiny dry-run's networks do not match the shipped widths
+  timeout "$(left)" python3 train/perception_train.py --recipe "$recipe" --workers "$(nproc)" --data-dir /tmp/pdata \
+    --out /tmp/completion_data --parts data --data-time-budget-s "${DATA_S:-100}" 2>&1 | quiet | tail -3
+  read -r -a variants <<< "${COMPLETION_VARIANTS:-1:32}"
+  i=0
+  for variant in "${variants[@]}"; do
+    rm -rf "/tmp/completion_$i"
+    # shellcheck disable=SC2086
+    XLA_PYTHON_CLIENT_PREALLOCATE=false timeout "$(left)" python3 train/perception_train.py --recipe "$recipe" \
+      --data-dir /tmp/pdata --out "/tmp/completion_$i" --parts completion ${resume:+--resume "$resume"} \
+      --coverage-weight "${variant%%:*}" --shape-batch-size "${variant#*:}" --shape-steps 1000000 \
+      ${SHAPE_S:+--shape-seconds "$SHAPE_S"} ${UNC_S:+--uncertainty-seconds "$UNC_S"} ${COMPLETION_ARGS:-} \
+      > "$OUT/completion_$i.log" 2>&1 &
+    i=$((i + 1))
+  done
+  wait
+  best="" best_mm=""
+  for ((j = 0; j < i; j++)); do
+    report=$(ls /tmp/completion_"$j"/training_*.json 2>/dev/null | head -1)
+    [ -n "$report" ] || { echo "== completion variant $j: no report (see completion_$j.log)"; continue; }
+    mm=$(python3 -c "import json, sys; print(json.load(open(sys.argv[1]))['completion_validation']['chamfer_mm'])" "$report")
+    echo "== completion variant $j (${variants[$j]}): validation Chamfer $mm mm"
+    flatten "/tmp/completion_$j/completion/packing" "$OUT/comp_$j"
+    if [ -z "$best" ] || python3 -c "import sys; sys.exit(float(sys.argv[1]) >= float(sys.argv[2]))" "$mm" "$best_mm"; then
+      best=$j best_mm=$mm
+    fi
+  done
+  [ -n "$best" ] && echo "$best $best_mm" > "$OUT/best.txt" && ln -sfn "/tmp/completion_$best" /tmp/completion_best
+  # at most 8 files come back from a call: best.txt, the logs and reports travel as one archive
+  (cd "$OUT" && tar czf completion_meta.tar.gz $(ls best.txt 2>/dev/null) completion_*.log \
+    -C /tmp $(cd /tmp && ls completion_[0-9]*/training_*.json 2>/dev/null) && rm -f best.txt completion_*.log)
+fi
+if [ -n "${COMPLETER_INSTALL:-}" ] && [ -f "/tmp/completion_$COMPLETER_INSTALL/completion/packing/params.msgpack" ]; then
+  mkdir -p assets/weights/completion/default
+  cp -r "/tmp/completion_$COMPLETER_INSTALL/completion/packing/." assets/weights/completion/default/
+  echo "== installed completer $COMPLETER_INSTALL ($(readlink -f "/tmp/completion_$COMPLETER_INSTALL"))"
+fi
 if [[ $stages == *" perception "* ]]; then
   bash train/perception_gpu_job.sh --data-time-budget-s "${DATA_S:-90}" --segmentation-seconds "${SEG_S:-70}" \
     --shape-seconds "${SHAPE_S:-75}" --uncertainty-seconds "${UNC_S:-20}" ${PERCEPTION_RESUME:+--resume "$PERCEPTION_RESUME"} \

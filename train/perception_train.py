@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 import gpp  # noqa: F401  (process flags before jax)
-from gpp.perception.recipes import get_recipe, run_recipe
+from gpp.perception.recipes import Recipe, get_recipe, run_recipe
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,6 +33,12 @@ class Args:
     segmentation_seconds: float | None = None  # override the recipe's time budgets
     shape_seconds: float | None = None
     uncertainty_seconds: float | None = None
+    segmentation_batch_size: int | None = None  # override the recipe's batch sizes
+    shape_batch_size: int | None = None
+    uncertainty_batch_size: int | None = None
+    # the completer's shape loss weighs its coverage half (true surface -> completion) this much against its
+    # accuracy half (TrainConfig.coverage_weight; 1 = the symmetric Chamfer distance, the recipes' setting)
+    coverage_weight: float | None = None
     # the segmenter's input gains k-NN shape features (SegmentationConfig.local_shape); a changed input width
     # trains from scratch: --resume cannot continue a segmenter without them
     segmentation_local_shape: bool = False
@@ -42,8 +48,8 @@ class Args:
     segmentation_backbone: str | None = None
 
 
-def main(args: Args) -> int:
-    start = time.perf_counter()
+def recipe_from_args(args: Args) -> Recipe:
+    """The named recipe with the command line's overrides."""
     recipe = get_recipe(args.recipe)
     if args.source is not None:
         recipe = dataclasses.replace(
@@ -64,26 +70,37 @@ def main(args: Args) -> int:
         recipe = dataclasses.replace(
             recipe, train_data=dataclasses.replace(recipe.train_data, num_shards=args.train_shards)
         )
-    for field, steps in (
-        ("segmentation_training", args.segmentation_steps),
-        ("shape_training", args.shape_steps),
-        ("uncertainty_training", args.uncertainty_steps),
-    ):
-        if steps is not None:
+    overrides = {  # TrainConfig fields of each stage given on the command line
+        "segmentation_training": dict(
+            steps=args.segmentation_steps,
+            max_seconds=args.segmentation_seconds,
+            batch_size=args.segmentation_batch_size,
+        ),
+        "shape_training": dict(
+            steps=args.shape_steps,
+            max_seconds=args.shape_seconds,
+            batch_size=args.shape_batch_size,
+            coverage_weight=args.coverage_weight,
+        ),
+        "uncertainty_training": dict(
+            steps=args.uncertainty_steps,
+            max_seconds=args.uncertainty_seconds,
+            batch_size=args.uncertainty_batch_size,
+        ),
+    }
+    for field, changes in overrides.items():
+        changes = {name: value for name, value in changes.items() if value is not None}
+        if changes:
             recipe = dataclasses.replace(
-                recipe, **{field: dataclasses.replace(getattr(recipe, field), steps=steps)}
+                recipe, **{field: dataclasses.replace(getattr(recipe, field), **changes)}
             )
-    for field, seconds in (
-        ("segmentation_training", args.segmentation_seconds),
-        ("shape_training", args.shape_seconds),
-        ("uncertainty_training", args.uncertainty_seconds),
-    ):
-        if seconds is not None:
-            recipe = dataclasses.replace(
-                recipe, **{field: dataclasses.replace(getattr(recipe, field), max_seconds=seconds)}
-            )
+    return recipe
+
+
+def main(args: Args) -> int:
+    start = time.perf_counter()
     run_recipe(
-        recipe,
+        recipe_from_args(args),
         args.data_dir,
         args.out,
         workers=args.workers,

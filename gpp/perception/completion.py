@@ -150,12 +150,16 @@ def nearest_distance(a: jax.Array, b: jax.Array) -> jax.Array:
     return jnp.sqrt(jnp.min(pairwise_sq_dist(a, b), axis=1) + 1e-12)
 
 
-def chamfer_distance(a: jax.Array, b: jax.Array) -> jax.Array:
-    """Symmetric Chamfer distance [m]: mean of the two directed mean nearest-neighbour distances."""
+def chamfer_distance(a: jax.Array, b: jax.Array, coverage_weight: float = 1.0) -> jax.Array:
+    """Symmetric Chamfer distance [m]: mean of the two directed mean nearest-neighbour distances.
+
+    coverage_weight (ours, a training option): the weight of the backward half (b -> a; with a the completion
+    and b the ground truth, how well the completion covers the true surface) against the forward half;
+    (forward + w backward) / (1 + w), so 1 is the symmetric distance of DESIGN.md and of every metric."""
     d2 = pairwise_sq_dist(a, b)
     forward = jnp.mean(jnp.sqrt(jnp.min(d2, axis=1) + 1e-12))
     backward = jnp.mean(jnp.sqrt(jnp.min(d2, axis=0) + 1e-12))
-    return 0.5 * (forward + backward)
+    return (forward + coverage_weight * backward) / (1.0 + coverage_weight)
 
 
 def within_beta(points: jax.Array, gt_points: jax.Array, beta: float) -> jax.Array:

@@ -48,6 +48,16 @@ class TrainConfig:
     weight_decay: float = 0.0
     seed: int = 0
     max_seconds: float | None = None  # stop early (between calls) once training took this long
+    # completer shape stage only: weight of the Chamfer loss's coverage half (true surface -> completion)
+    # against its accuracy half (completion -> true surface); 1 = the symmetric Chamfer distance (DESIGN.md).
+    # Ours: the shipped completer's test1 error is mostly uncovered true surface of tall objects
+    coverage_weight: float = 1.0
+
+    def __post_init__(self):
+        if not (self.coverage_weight >= 0.0 and np.isfinite(self.coverage_weight)):
+            raise GppError(f"coverage_weight must be a finite number >= 0, got {self.coverage_weight}")
+        if self.batch_size < 1:
+            raise GppError(f"batch_size must be at least 1, got {self.batch_size}")
 
 
 @struct.dataclass
@@ -287,7 +297,8 @@ def train_completer(
         p = CompleterParams(state=state, graphdef=graphdef, config=model_config)
         points, logits = jax.vmap(complete_raw, in_axes=(None, 0))(p, batch_partial)
         if stage == "shape":
-            return jnp.mean(jax.vmap(chamfer_distance)(points, batch_gt))
+            weight = config.coverage_weight
+            return jnp.mean(jax.vmap(chamfer_distance, in_axes=(0, 0, None))(points, batch_gt, weight))
         labels = jax.vmap(within_beta, in_axes=(0, 0, None))(
             jax.lax.stop_gradient(points), batch_gt, model_config.beta
         )

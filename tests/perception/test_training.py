@@ -1,10 +1,31 @@
 """Tiny training runs lower the losses; the uncertainty stage leaves the shape network untouched."""
 
+import dataclasses
+import importlib.util
+import sys
+from pathlib import Path
+
 import jax
 import numpy as np
+import pytest
 from conftest import TINY_COMP, TINY_SEG, blob_scene
 
+from gpp.errors import GppError
+from gpp.perception.completion import chamfer_distance
+from gpp.perception.recipes import get_recipe
 from gpp.perception.training import TrainConfig, learning_rate, train_completer, train_segmenter
+
+TRAIN = Path(__file__).resolve().parents[2] / "train"
+
+
+def load_train_script(name: str):
+    """train/<name>.py as a module (train/ holds scripts, not a package)."""
+    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
 
 STEPS = TrainConfig(steps=60, batch_size=4, steps_per_call=20, warmup_steps=5, learning_rate=3e-3)
 
@@ -132,3 +153,47 @@ def test_recipe_job_resumes_one_network_and_starts_the_other_fresh(tmp_path):
     assert report["steps"]["segmentation"] == recipe.segmentation_training.steps
     _, config, _ = read_config(tmp_path / "second" / "segmentation" / "packing")
     assert config.local_shape
+
+
+def test_coverage_weight_weighs_the_backward_half(rng):
+    """chamfer_distance(a, b, w) = (forward + w backward) / (1 + w) against a NumPy reference; w = 1 is the
+    symmetric distance of every metric."""
+    a, b = rng.normal(size=(40, 3)).astype(np.float32), rng.normal(size=(70, 3)).astype(np.float32)
+    d = np.linalg.norm(a[:, None] - b[None], axis=-1)
+    forward, backward = d.min(axis=1).mean(), d.min(axis=0).mean()
+    np.testing.assert_allclose(chamfer_distance(a, b), 0.5 * (forward + backward), rtol=1e-5)
+    np.testing.assert_allclose(chamfer_distance(a, b, 1.0), chamfer_distance(a, b), rtol=1e-7)
+    np.testing.assert_allclose(chamfer_distance(a, b, 3.0), (forward + 3 * backward) / 4, rtol=1e-5)
+    with pytest.raises(GppError, match="coverage_weight"):
+        TrainConfig(coverage_weight=-1.0)
+    with pytest.raises(GppError, match="batch_size"):
+        TrainConfig(batch_size=0)
+
+
+def test_coverage_weight_changes_the_shape_training(rng):
+    partial, gt = _spheres(rng, 8, TINY_COMP.num_points_in, 256)
+    config = TrainConfig(steps=20, batch_size=4, steps_per_call=20, warmup_steps=5, learning_rate=3e-3)
+    plain, _ = train_completer(TINY_COMP, config, partial, gt, "shape", progress=None)
+    weighted, _ = train_completer(
+        TINY_COMP, dataclasses.replace(config, coverage_weight=3.0), partial, gt, "shape", progress=None
+    )
+    differs = [
+        not np.array_equal(x, y)
+        for x, y in zip(jax.tree.leaves(plain.state), jax.tree.leaves(weighted.state), strict=True)
+    ]
+    assert any(differs)
+
+
+def test_perception_train_overrides_reach_the_recipe():
+    script = load_train_script("perception_train")
+    args = script.Args(
+        recipe="tiny", shape_batch_size=7, coverage_weight=2.5, shape_seconds=9.0, uncertainty_steps=40
+    )
+    recipe = script.recipe_from_args(args)
+    assert recipe.shape_training.batch_size == 7
+    assert recipe.shape_training.coverage_weight == 2.5
+    assert recipe.shape_training.max_seconds == 9.0
+    assert recipe.uncertainty_training.steps == 40
+    assert recipe.uncertainty_training.coverage_weight == 1.0
+    default = script.recipe_from_args(script.Args(recipe="tiny"))
+    assert default.shape_training == get_recipe("tiny").shape_training
