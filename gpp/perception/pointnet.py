@@ -36,8 +36,29 @@ class SharedMLP(nnx.Module):
 
     def __call__(self, x: jax.Array) -> jax.Array:
         """x: (..., widths[0]) -> (..., widths[-1])."""
-        for i, layer in enumerate(self.layers):
-            x = layer(x)
+        return self._from(self.layers[0](x), 0)
+
+    def joined(self, local: jax.Array, shared: jax.Array) -> jax.Array:
+        """self(concatenate([local, shared broadcast to every row of local])) without forming the join:
+        local (N, a), shared (b,) with a + b = widths[0] -> (N, widths[-1]). The first layer's product with
+        the shared part is computed once instead of per row (ours; equal up to float rounding)."""
+        first = self.layers[0]
+        kernel, bias = first.kernel[...], first.bias[...]
+        if first.dtype is not None:
+            local, shared, kernel, bias = (a.astype(first.dtype) for a in (local, shared, kernel, bias))
+        extra = {}
+        if first.preferred_element_type is not None:
+            extra["preferred_element_type"] = first.preferred_element_type
+        width = local.shape[-1]
+        per_row = jnp.matmul(local, kernel[:width], precision=first.precision, **extra)
+        once = jnp.matmul(shared, kernel[width:], precision=first.precision, **extra) + bias
+        return self._from(per_row + once, 0)
+
+    def _from(self, x: jax.Array, index: int) -> jax.Array:
+        """The rest of the MLP on the output x of layer `index` (before its activation)."""
+        for i in range(index, len(self.layers)):
+            if i > index:
+                x = self.layers[i](x)
             if i < len(self.layers) - 1 or not self.last_linear:
                 x = jax.nn.relu(x)
         return x
@@ -71,8 +92,9 @@ class PCNEncoder(nnx.Module):
         """points: (N, in_features); mask: optional (N,) bool of valid points -> feature (feature_dim,)."""
         local = self.first(points)
         pooled = masked_max(local, mask)
-        joined = jnp.concatenate([local, jnp.broadcast_to(pooled, local.shape)], axis=-1)
-        return masked_max(self.second(joined), mask)
+        # the pooled feature joins every point: its share of the second MLP's first layer is computed once
+        # (SharedMLP.joined), about 16 % of the encoder's products at the reference widths
+        return masked_max(self.second.joined(local, pooled), mask)
 
 
 def masked_max(x: jax.Array, mask: jax.Array | None) -> jax.Array:

@@ -120,6 +120,26 @@ def test_pcn_encoder_is_permutation_invariant(rng):
     np.testing.assert_allclose(encoder(points), encoder(points[::-1]), atol=1e-5)
 
 
+def test_pcn_encoder_join_equals_the_concatenated_features(rng):
+    """The encoder's second MLP takes the pooled feature once (SharedMLP.joined); it equals the reference's
+    second MLP on [point feature, pooled feature] per point, in float32 and bfloat16, masked or not."""
+    from flax import nnx
+
+    from gpp.perception.pointnet import masked_max
+
+    points = jnp.asarray(rng.normal(size=(50, 3)), jnp.float32)
+    mask = jnp.asarray(rng.random(50) < 0.7)
+    for dtype, tolerance in ((None, 1e-5), (jnp.bfloat16, 2e-2)):
+        encoder = PCNEncoder(3, (16, 32), (64, 128), rngs=nnx.Rngs(0), dtype=dtype)
+        for m in (None, mask):
+            local = encoder.first(points)
+            pooled = masked_max(local, m)
+            joined = jnp.concatenate([local, jnp.broadcast_to(pooled, local.shape)], axis=-1)
+            reference = masked_max(encoder.second(joined), m)
+            scale = float(jnp.max(jnp.abs(reference)))
+            np.testing.assert_allclose(encoder(points, m), reference, atol=tolerance * scale)
+
+
 def test_assignment_loss_invariant_to_relabelling(rng):
     params = init_segmenter(TINY_SEG, seed=3)
     points, ids = blob_scene(rng, 128, 3)
