@@ -114,6 +114,29 @@ def main(args: Args) -> None:
             heuristic = heuristic_timing(args.heuristic_repeats, args.seed)
         print_heuristic(console, heuristic)
     began = time.perf_counter()
+
+    def record_of(rows: list[dict], finished: bool) -> dict:
+        return {
+            "benchmark": "regrasp planning per object",
+            "backend": jax.default_backend(),
+            "devices": [str(d) for d in jax.devices()],
+            "machine": platform.platform(),
+            "processor": platform.processor(),
+            "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()},
+            "wall_s": time.perf_counter() - began,
+            "finished": finished,  # False: a run cut short wrote the costs it had finished
+            "rows": rows,
+            "sampler_rejections": rejections,
+            "heuristic_tables": heuristic,
+        }
+
+    def write(rows: list[dict], finished: bool = False) -> None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(record_of(rows, finished), indent=1))
+        if not finished:  # a line per cost as it finishes (the table follows at the end)
+            times = " ".join(f"{r['time_s']:.2f}" for r in rows[-1]["jitted"])
+            console.print(f"{rows[-1]['cost']}: {times} s per object, median {rows[-1]['median_s']:.2f} s")
+
     with console.status("planning") as status:
         rows = run_benchmark(
             objects,
@@ -125,6 +148,7 @@ def main(args: Args) -> None:
             seed=args.seed,
             progress=lambda cost: status.update(f"planning with cost {cost!r}"),
             sp=sp,
+            on_row=write,
         )
     table = Table(title=f"regrasp planning per object ({jax.default_backend()}, {args.objects} objects)")
     for column in (
@@ -173,20 +197,7 @@ def main(args: Args) -> None:
             str(row.get("same_plan_costs", "-")),
         )
     console.print(table)
-    record = {
-        "benchmark": "regrasp planning per object",
-        "backend": jax.default_backend(),
-        "devices": [str(d) for d in jax.devices()],
-        "machine": platform.platform(),
-        "processor": platform.processor(),
-        "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()},
-        "wall_s": time.perf_counter() - began,
-        "rows": rows,
-        "sampler_rejections": rejections,
-        "heuristic_tables": heuristic,
-    }
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(record, indent=1))
+    write(rows, finished=True)
     console.print(f"-> {args.out}")
     if args.profile_object >= 0:
         obj = objects[args.profile_object]

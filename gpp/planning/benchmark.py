@@ -224,11 +224,12 @@ def run_benchmark(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     sp: SPModels | None = None,
+    on_row: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """For each cost: plan every object with the jitted scorer (after one warm-up plan that compiles) and,
     if `reference`, with the NumPy reference scorer on the same seeds. One row per cost with per-object
     results, medians and the reference/jitted time ratio. sp: the "sp" cost's predictors (None: the
-    stand-ins)."""
+    stand-ins). on_row: called with the rows so far after each cost (e.g. to write them as they come)."""
     goal = canonical_goal()
     rows = []
     for cost in costs or preset_names():
@@ -273,6 +274,8 @@ def run_benchmark(
                 for a, b in zip(jitted, ref, strict=True)
             )
         rows.append(row)
+        if on_row is not None:
+            on_row(rows)
     return rows
 
 

@@ -107,3 +107,19 @@ def test_score_row_buckets():
     assert score_row_buckets(500) == (63, 125, 250, 500)
     assert score_row_buckets(3) == (1, 2, 3)
     assert all(b >= 1 for b in score_row_buckets(1))
+
+
+def test_benchmark_hands_over_its_rows_as_each_cost_finishes():
+    """eval/bench_planner.py writes its JSON from on_row, so a run cut short keeps the finished costs."""
+    config = PlannerConfig(iterations=1, grasps_per_iteration=20, temporary_places_per_iteration=1)
+    seen = []
+    rows = run_benchmark(
+        [benchmark_object("box", 1000, 0)],
+        config,
+        mc_samples=4,
+        costs=["none", "step"],
+        reference=False,
+        on_row=lambda so_far: seen.append([r["cost"] for r in so_far]),
+    )
+    assert seen == [["none"], ["none", "step"]]
+    assert [r["cost"] for r in rows] == ["none", "step"]
