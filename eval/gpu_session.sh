@@ -98,10 +98,15 @@ if [[ $stages == *" completion "* ]]; then
   (cd "$OUT" && tar czf completion_meta.tar.gz $(ls best.txt 2>/dev/null) completion_*.log \
     -C /tmp $(cd /tmp && ls completion_[0-9]*/training_*.json 2>/dev/null) && rm -f best.txt completion_*.log)
 fi
-if [ -n "${COMPLETER_INSTALL:-}" ] && [ -f "/tmp/completion_$COMPLETER_INSTALL/completion/packing/params.msgpack" ]; then
-  mkdir -p assets/weights/completion/default
-  cp -r "/tmp/completion_$COMPLETER_INSTALL/completion/packing/." assets/weights/completion/default/
-  echo "== installed completer $COMPLETER_INSTALL ($(readlink -f "/tmp/completion_$COMPLETER_INSTALL"))"
+if [ -n "${COMPLETER_INSTALL:-}" ]; then
+  if [ -f "/tmp/completion_$COMPLETER_INSTALL/completion/packing/params.msgpack" ]; then
+    mkdir -p assets/weights/completion/default
+    cp -r "/tmp/completion_$COMPLETER_INSTALL/completion/packing/." assets/weights/completion/default/
+    echo "== installed completer $COMPLETER_INSTALL ($(readlink -f "/tmp/completion_$COMPLETER_INSTALL"))"
+  else
+    echo "== COMPLETER_INSTALL=$COMPLETER_INSTALL: no completer under /tmp/completion_$COMPLETER_INSTALL (a fresh" \
+      "machine?): the tree's completer stays"
+  fi
 fi
 if [[ $stages == *" perception "* ]]; then
   bash train/perception_gpu_job.sh --data-time-budget-s "${DATA_S:-90}" --segmentation-seconds "${SEG_S:-70}" \

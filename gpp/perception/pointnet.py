@@ -36,7 +36,7 @@ class SharedMLP(nnx.Module):
 
     def __call__(self, x: jax.Array) -> jax.Array:
         """x: (..., widths[0]) -> (..., widths[-1])."""
-        return self._from(self.layers[0](x), 0)
+        return self._after_first(self.layers[0](x))
 
     def joined(self, local: jax.Array, shared: jax.Array) -> jax.Array:
         """self(concatenate([local, shared broadcast to every row of local])) without forming the join:
@@ -52,13 +52,13 @@ class SharedMLP(nnx.Module):
         width = local.shape[-1]
         per_row = jnp.matmul(local, kernel[:width], precision=first.precision, **extra)
         once = jnp.matmul(shared, kernel[width:], precision=first.precision, **extra) + bias
-        return self._from(per_row + once, 0)
+        return self._after_first(per_row + once)
 
-    def _from(self, x: jax.Array, index: int) -> jax.Array:
-        """The rest of the MLP on the output x of layer `index` (before its activation)."""
-        for i in range(index, len(self.layers)):
-            if i > index:
-                x = self.layers[i](x)
+    def _after_first(self, x: jax.Array) -> jax.Array:
+        """The rest of the MLP on the first layer's output x (before its activation)."""
+        for i, layer in enumerate(self.layers):
+            if i > 0:
+                x = layer(x)
             if i < len(self.layers) - 1 or not self.last_linear:
                 x = jax.nn.relu(x)
         return x
