@@ -50,7 +50,8 @@ class TrainConfig:
     max_seconds: float | None = None  # stop early (between calls) once training took this long
     # completer shape stage only: weight of the Chamfer loss's coverage half (true surface -> completion)
     # against its accuracy half (completion -> true surface); 1 = the symmetric Chamfer distance (DESIGN.md).
-    # Ours: the shipped completer's test1 error is mostly uncovered true surface of tall objects
+    # Ours: the shipped completer's test1 error is mostly uncovered true surface of tall objects; a
+    # decoder-only CPU fine-tune found 2 no better than 1 (docs/perception.md, twenty-first session)
     coverage_weight: float = 1.0
 
     def __post_init__(self):
