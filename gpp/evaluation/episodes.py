@@ -126,13 +126,11 @@ class EpisodeConfig:
             raise GppError(f"grasp_collision_margin must be >= 0, got {self.grasp_collision_margin}")
         if not 0.0 <= self.obstacle_min_certainty <= 1.0:
             raise GppError(f"obstacle_min_certainty must be in [0, 1], got {self.obstacle_min_certainty}")
-        from gpp.perception.success import COMPUTE_DTYPES, SP_WEIGHT_SETS
+        from gpp.perception.success import COMPUTE_DTYPES, SP_WEIGHT_SETS, sp_weight_paths
 
         if self.sp_dtype not in COMPUTE_DTYPES:
             raise unknown_name("SP compute dtype", self.sp_dtype, COMPUTE_DTYPES)
         if self.sp_weights not in SP_WEIGHT_SETS:
-            from gpp.perception.success import sp_weight_paths
-
             sp_weight_paths(self.task, self.sp_weights)  # a folder of one's own, or GppError naming the sets
         if self.cloud_points < 16:
             raise GppError(f"cloud_points must be >= 16, got {self.cloud_points}")

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -165,8 +166,6 @@ def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | No
     weight set), "narrow" -> the shipped narrow set, a folder of one's own (as `gpp eval --sp-weights DIR`:
     `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype (GppError naming the missing
     file); "standin" -> None (`standin_sp`)."""
-    from pathlib import Path
-
     if name not in SP_MODELS and not Path(name).is_dir():
         raise unknown_name("SP models", name, SP_MODELS + ("a folder of SP networks",))
     if name == "standin":

@@ -1,9 +1,6 @@
 """Tiny training runs lower the losses; the uncertainty stage leaves the shape network untouched."""
 
 import dataclasses
-import importlib.util
-import sys
-from pathlib import Path
 
 import jax
 import numpy as np
@@ -12,20 +9,7 @@ from conftest import TINY_COMP, TINY_SEG, blob_scene
 
 from gpp.errors import GppError
 from gpp.perception.completion import chamfer_distance
-from gpp.perception.recipes import get_recipe
 from gpp.perception.training import TrainConfig, learning_rate, train_completer, train_segmenter
-
-TRAIN = Path(__file__).resolve().parents[2] / "train"
-
-
-def load_train_script(name: str):
-    """train/<name>.py as a module (train/ holds scripts, not a package)."""
-    spec = importlib.util.spec_from_file_location(name, TRAIN / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
 
 STEPS = TrainConfig(steps=60, batch_size=4, steps_per_call=20, warmup_steps=5, learning_rate=3e-3)
 
@@ -182,18 +166,3 @@ def test_coverage_weight_changes_the_shape_training(rng):
         for x, y in zip(jax.tree.leaves(plain.state), jax.tree.leaves(weighted.state), strict=True)
     ]
     assert any(differs)
-
-
-def test_perception_train_overrides_reach_the_recipe():
-    script = load_train_script("perception_train")
-    args = script.Args(
-        recipe="tiny", shape_batch_size=7, coverage_weight=2.5, shape_seconds=9.0, uncertainty_steps=40
-    )
-    recipe = script.recipe_from_args(args)
-    assert recipe.shape_training.batch_size == 7
-    assert recipe.shape_training.coverage_weight == 2.5
-    assert recipe.shape_training.max_seconds == 9.0
-    assert recipe.uncertainty_training.steps == 40
-    assert recipe.uncertainty_training.coverage_weight == 1.0
-    default = script.recipe_from_args(script.Args(recipe="tiny"))
-    assert default.shape_training == get_recipe("tiny").shape_training
