@@ -50,10 +50,10 @@ class Args:
     rejections: int = 8192
     """Candidates per object for the table of which check rejects the sampler's candidates (0: skip)."""
     sp: str = "shipped"
-    """Predictors of the sp cost: shipped (the trained networks under assets/weights, as `gpp eval --cost sp`
-    uses), narrow (the shipped narrow weight set, `gpp eval --sp-weights narrow`), a folder of one's own (as
-    `gpp eval --sp-weights DIR`) or standin (cheap sigmoid stand-ins, the benchmark's sp before the networks
-    shipped)."""
+    """Predictors of the sp cost: shipped (the trained networks under assets/weights, as `gpp eval --cost
+    sp` uses), narrow or narrow_hm (those shipped weight sets, `gpp eval --sp-weights narrow`), a folder of
+    one's own (as `gpp eval --sp-weights DIR`) or standin (cheap sigmoid stand-ins, the benchmark's sp
+    before the networks shipped)."""
     sp_dtype: str = "float32"
     """Compute dtype of the shipped SP networks: float32 or bfloat16 (float32 accumulation)."""
     early_stop: bool = True

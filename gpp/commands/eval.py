@@ -58,8 +58,9 @@ class Args:
     """Compute dtype of the sp cost's networks: float32, or bfloat16 (products in bfloat16 with float32
     accumulation: several times faster on CPUs with AMX and on GPUs, probabilities within about 1e-3)."""
     sp_weights: str = "default"
-    """The sp cost's networks: a shipped weight set, default (the reference widths) or narrow (ours: a PCN
-    encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU), or a
+    """The sp cost's networks: a shipped weight set, default (the reference widths), narrow (ours: a PCN
+    encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU) or
+    narrow_hm (the narrow widths trained on the height-map segmenter's perception), or a
     folder of one's own as train/sp_train.py writes it (OUT/weights: sp_grasp/ and/or sp_place/; a network it
     lacks is the shipped default's)."""
     segmenter_weights: str = "default"

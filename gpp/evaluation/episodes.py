@@ -93,7 +93,8 @@ class EpisodeConfig:
     # bfloat16 products with float32 accumulation, several times faster on CPUs with AMX and on GPUs)
     sp_dtype: str = "float32"
     # the "sp" cost's networks: a shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the
-    # reference widths, or "narrow", ours: 16x fewer operations per grasp point) or a folder of one's own
+    # reference widths; "narrow", ours: 16x fewer operations per grasp point; "narrow_hm", the same widths
+    # trained on the height-map segmenter's perception) or a folder of one's own
     # (`sp_weight_paths`: sp_grasp/ and/or sp_place/ checkpoints; a network it lacks is the shipped one's).
     # Keyed by the networks' digests (sp_networks); a folder's path is not part of the key
     sp_weights: str = "default"

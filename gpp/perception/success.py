@@ -302,10 +302,13 @@ def load_success(path: str | Path, expected_kind: str | None = None) -> SuccessP
     return params.replace(state=state)
 
 
-# Shipped SP weight sets: "default" (the reference widths of DESIGN.md, per task where one is shipped) and
+# Shipped SP weight sets: "default" (the reference widths of DESIGN.md, per task where one is shipped),
 # "narrow" (ours: gpp.perception.success_recipes.NARROW_WIDTHS, 16x fewer multiply-adds per grasp point, the
-# fast choice for the sp cost on a CPU). A set is assets/weights/sp_<kind>/<name>/.
-SP_WEIGHT_SETS = ("default", "narrow")
+# fast choice for the sp cost on a CPU; trained on the DGCNN segmenter's perception, twelfth session) and
+# "narrow_hm" (the narrow recipe trained on the 2-core CPU on the shipped height-map segmenter's perception,
+# twenty-second session: the first set whose place network beats the paper's precision at 0.95 on test1,
+# docs/success_prediction.md). A set is assets/weights/sp_<kind>/<name>/.
+SP_WEIGHT_SETS = ("default", "narrow", "narrow_hm")
 
 
 def default_sp_weights(kind: str, task: str = "packing", weights: str = "default") -> Path:

@@ -158,21 +158,21 @@ class _ReferenceSP:
         return -0.5 * np.log(np.clip(g, floor, 1.0)), -0.5 * np.log(np.clip(p, floor, 1.0))
 
 
-SP_MODELS = ("shipped", "narrow", "standin")
+SP_MODELS = ("shipped", "narrow", "narrow_hm", "standin")
 
 
 def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | None:
     """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (the default
-    weight set), "narrow" -> the shipped narrow set, a folder of one's own (as `gpp eval --sp-weights DIR`:
-    `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype (GppError naming the missing
-    file); "standin" -> None (`standin_sp`)."""
+    weight set), "narrow" / "narrow_hm" -> those shipped sets, a folder of one's own (as `gpp eval
+    --sp-weights DIR`: `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype (GppError
+    naming the missing file); "standin" -> None (`standin_sp`)."""
     if name not in SP_MODELS and not Path(name).is_dir():
         raise unknown_name("SP models", name, SP_MODELS + ("a folder of SP networks",))
     if name == "standin":
         return None
     from gpp.perception.success import sp_models
 
-    weights = {"narrow": "narrow", "shipped": "default"}.get(name, name)
+    weights = {"shipped": "default"}.get(name, name)
     try:
         return sp_models(compute_dtype=compute_dtype, weights=weights)
     except GppError as error:

@@ -180,7 +180,7 @@ def test_sp_weights_may_be_a_folder_of_ones_own(tmp_path):
     assert models.grasp_params.config == config
     (tmp_path / "empty").mkdir()
     for name in (str(tmp_path / "empty"), str(tmp_path / "nowhere")):
-        with pytest.raises(GppError, match="valid SP weight sets: default, narrow, or a folder"):
+        with pytest.raises(GppError, match="valid SP weight sets: default, narrow, narrow_hm, or a folder"):
             ep.EpisodeConfig(cost="sp", sp_weights=name)
 
 
