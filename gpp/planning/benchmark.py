@@ -167,7 +167,7 @@ def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | No
     --sp-weights DIR`: `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype (GppError
     naming the missing file); "standin" -> None (`standin_sp`)."""
     if name not in SP_MODELS and not Path(name).is_dir():
-        raise unknown_name("SP models", name, SP_MODELS + ("a folder of SP networks",))
+        raise unknown_name("SP predictor set", name, SP_MODELS + ("a folder of SP networks",))
     if name == "standin":
         return None
     from gpp.perception.success import sp_models
