@@ -179,10 +179,13 @@ bench robot 60 "" --motion-queries 20 --reference-pairs 24
 # shellcheck disable=SC2086
 bench planner "${PLANNER_S:-70}" "" --objects 3 --no-reference --costs none step gq mc mc+gq cu $sp_cost \
   ${PLANNER_PROFILE:+--profile-object "$PLANNER_PROFILE"}
-# sp with the narrow weight set (in the tree at 0.73 MB each, so it travels beside the wheels)
-# shellcheck disable=SC2086
-bench planner "${PLANNER_NARROW_S:-40}" _narrow --objects 3 --no-reference --rejections 0 --costs sp --sp narrow \
-  ${PLANNER_PROFILE:+--profile-object "$PLANNER_PROFILE"}
+# sp with the narrow weight sets (in the tree at 0.73 MB a network, so they travel beside the wheels), each
+# PLANNER_NARROW_S seconds; PLANNER_SP_SETS names them (default "narrow narrow_hm")
+for sp_set in ${PLANNER_SP_SETS:-narrow narrow_hm}; do
+  # shellcheck disable=SC2086
+  bench planner "${PLANNER_NARROW_S:-40}" "_$sp_set" --objects 3 --no-reference --rejections 0 --costs sp \
+    --sp "$sp_set" ${PLANNER_PROFILE:+--profile-object "$PLANNER_PROFILE"}
+done
 bench planner "${PLANNER_REF_S:-45}" _ref --objects 1 --costs step gq cu  # PLANNER_REF_S=0 skips it
 bench episodes "${EPISODES_S:-150}" "" --episodes "${EPISODES_N:-32}" --batch 16 --iterations 20 --grasps 500 \
   --places 3
