@@ -158,20 +158,19 @@ class _ReferenceSP:
         return -0.5 * np.log(np.clip(g, floor, 1.0)), -0.5 * np.log(np.clip(p, floor, 1.0))
 
 
-SP_MODELS = ("shipped", "narrow", "narrow_hm", "standin")
-
-
 def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | None:
     """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (the default
     weight set), "narrow" / "narrow_hm" -> those shipped sets, a folder of one's own (as `gpp eval
     --sp-weights DIR`: `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype (GppError
     naming the missing file); "standin" -> None (`standin_sp`)."""
-    if name not in SP_MODELS and not Path(name).is_dir():
-        raise unknown_name("SP predictor set", name, SP_MODELS + ("a folder of SP networks",))
+    from gpp.perception.success import SP_WEIGHT_SETS, sp_models
+
+    # "shipped" names the default set; the other shipped sets go by their own names
+    names = ("shipped", *(s for s in SP_WEIGHT_SETS if s != "default"), "standin")
+    if name not in names and not Path(name).is_dir():
+        raise unknown_name("SP predictor set", name, names + ("a folder of SP networks",))
     if name == "standin":
         return None
-    from gpp.perception.success import sp_models
-
     weights = {"shipped": "default"}.get(name, name)
     try:
         return sp_models(compute_dtype=compute_dtype, weights=weights)
