@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from gpp.costs.inputs import ObjectCloud
-from gpp.geometry.antipodal import columns_in_region, hand_columns
+from gpp.geometry.antipodal import closing_region_rows, hand_columns
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
 
 Predictor = Callable[[Any, jnp.ndarray], jnp.ndarray]
@@ -44,8 +44,9 @@ class SPModels:
 def grasp_input(
     cloud: ObjectCloud, world_from_hand: jnp.ndarray, gripper: GripperConfig = DEFAULT_GRIPPER
 ) -> jnp.ndarray:
-    """(128, 3) hand-frame points of the cloud inside the closing region of one grasp, in index order and
-    repeated cyclically to fill 128 rows; zeros when the region is empty."""
+    """(128, 3) hand-frame points of the cloud inside the closing region of one grasp: every inside point
+    in index order, repeated cyclically to fill 128 rows, or an even subset of 128 when more are inside
+    (`closing_region_rows`, the SP training data's encoding); zeros when the region is empty."""
     return grasp_input_and_count(cloud, world_from_hand, gripper)[0]
 
 
@@ -54,10 +55,7 @@ def grasp_input_and_count(
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """grasp_input and the () int32 number of cloud points inside the closing region."""
     cols = hand_columns(world_from_hand, cloud.points)
-    inside = cloud.mask & columns_in_region(cols, gripper.closing_half_extents)
-    count = jnp.sum(inside.astype(jnp.int32))
-    idx = jnp.nonzero(inside, size=cloud.points.shape[0], fill_value=0)[0]
-    rows = jnp.take(idx, jnp.arange(GRASP_INPUT_POINTS) % jnp.maximum(count, 1), mode="clip")
+    rows, count = closing_region_rows(cols, cloud.mask, gripper.closing_half_extents, GRASP_INPUT_POINTS)
     picked = jnp.stack(
         hand_columns(world_from_hand, jnp.take(cloud.points, rows, axis=0, mode="clip")), axis=-1
     )

@@ -94,6 +94,29 @@ def columns_in_region(cols, half_extents) -> jnp.ndarray:
 _inside = columns_in_region  # old private name, still imported by gpp.evaluation.episodes
 
 
+def closing_region_rows(
+    cols, mask: jnp.ndarray, half_extents: tuple[float, float, float], num_points: int
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """The cloud rows that make a grasp's fixed-size input (the SP grasp network's), and their count.
+
+    cols: hand-frame columns (x, y, z), each (N,); mask: (N,) bool valid rows. Returns rows (num_points,)
+    int32 and count () int32, the valid points inside the closed closing region. count <= num_points: every
+    inside point, in index order, repeated cyclically (rows 0..count-1 hold each once, which lets a
+    max-pool network run on the first count rows alone); count > num_points: an even subset, the inside
+    point of rank floor(k * count / num_points) for row k. count == 0: row 0 (callers zero the input).
+    The SP data (`gpp.perception.success.grasp_encoding`) and the planner's SP cost
+    (`gpp.costs.sp.grasp_input_and_count`) both take their rows from here, so that a network scores at
+    planning time the same points it was trained on.
+    """
+    inside = mask & columns_in_region(cols, half_extents)
+    count = jnp.sum(inside.astype(jnp.int32))
+    order = jnp.nonzero(inside, size=inside.shape[0], fill_value=0)[0]
+    k = jnp.arange(num_points)
+    size = jnp.maximum(count, 1)
+    rank = jnp.where(count > num_points, (k * size) // num_points, k % size)
+    return order[rank].astype(jnp.int32), count
+
+
 def cone_pairs(left, right, left_ok, right_ok, cos_theta: float):
     """Every left/right contact pair's antipodal test.
 

@@ -20,7 +20,7 @@ import numpy as np
 from flax import nnx, serialization, struct
 
 from gpp.errors import GppError, unknown_name
-from gpp.geometry.antipodal import hand_columns
+from gpp.geometry.antipodal import closing_region_rows, hand_columns
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
 from gpp.perception.checkpoint import (
     WEIGHTS_DIR,
@@ -141,17 +141,6 @@ def with_compute_dtype(params: SuccessParams, compute_dtype: str) -> SuccessPara
 # ------------------------------------------------------------------------------------------- encodings
 
 
-def _in_box(
-    cols: tuple[jax.Array, jax.Array, jax.Array], half_extents: tuple[float, float, float]
-) -> jax.Array:
-    """(N,) bool: hand-frame columns (x, y, z) inside the closed box of half extents (the closing region)."""
-    return (
-        (jnp.abs(cols[0]) <= half_extents[0])
-        & (jnp.abs(cols[1]) <= half_extents[1])
-        & (jnp.abs(cols[2]) <= half_extents[2])
-    )
-
-
 def grasp_encoding(
     points: jax.Array,
     mask: jax.Array,
@@ -162,16 +151,12 @@ def grasp_encoding(
     """Input of the grasp network for one grasp: (num_points, 3) hand-frame points [m] and their count.
 
     points: (N, 3) completed cloud, world frame [m]; mask: (N,) bool valid rows; world_from_hand: (4, 4).
-    The k-th row is the inside point of rank floor(k * count / num_points) in index order: all inside points
-    when count <= num_points (each repeated, which a max-pool encoder ignores), an even subset otherwise.
-    Zeros when the closing region is empty. count: () int32 number of inside points.
+    The rows are `gpp.geometry.antipodal.closing_region_rows`: all inside points when count <= num_points
+    (repeated cyclically, which a max-pool encoder ignores), an even subset otherwise; the planner's SP cost
+    reads the same rows. Zeros when the closing region is empty. count: () int32 number of inside points.
     """
     cols = hand_columns(world_from_hand, points)
-    inside = mask & _in_box(cols, gripper.closing_half_extents)
-    count = jnp.sum(inside.astype(jnp.int32))
-    order = jnp.nonzero(inside, size=points.shape[0], fill_value=0)[0]
-    rank = (jnp.arange(num_points) * jnp.maximum(count, 1)) // num_points
-    rows = order[rank]
+    rows, count = closing_region_rows(cols, mask, gripper.closing_half_extents, num_points)
     hand = jnp.stack([c[rows] for c in cols], axis=-1)
     return jnp.where(count > 0, hand, 0.0), count
 

@@ -45,8 +45,10 @@ def _np_grasp_encoding(points, mask, world_from_hand, num_points=128):
     inside = np.flatnonzero(mask & np.all(np.abs(hand) <= half, axis=1))
     if len(inside) == 0:
         return np.zeros((num_points, 3)), 0
-    ranks = [k * len(inside) // num_points for k in range(num_points)]
-    return hand[inside[ranks]], len(inside)
+    n = len(inside)
+    # all inside points repeated cyclically, or an even subset when more than num_points are inside
+    ranks = [k * n // num_points if n > num_points else k % n for k in range(num_points)]
+    return hand[inside[ranks]], n
 
 
 @pytest.mark.parametrize("n_points,spread", [(400, 0.03), (3000, 0.02), (300, 0.3)])
@@ -63,6 +65,30 @@ def test_grasp_encoding_matches_numpy(n_points, spread):
         assert int(count) == want_count
         np.testing.assert_allclose(np.asarray(got), want, atol=TOL)
         assert np.all(np.abs(np.asarray(got)) <= np.asarray(DEFAULT_GRIPPER.closing_half_extents) + TOL)
+
+
+def test_the_planner_scores_the_points_the_grasp_network_was_trained_on():
+    # the SP data (grasp_encoding) and the planner's sp cost (grasp_input_and_count) take the same rows,
+    # with fewer and with more inside points than the network's 128 (an even subset then, not the first 128)
+    from gpp.costs.inputs import ObjectCloud
+    from gpp.costs.sp import grasp_input_and_count
+
+    rng = np.random.default_rng(7)
+    seen = set()
+    for n_points, spread in [(400, 0.03), (3000, 0.01), (3000, 0.02)]:
+        points = rng.normal(0, spread, (n_points, 3)) + np.array([0.4, 0.0, 0.0])
+        mask = rng.random(n_points) > 0.1
+        cloud = ObjectCloud(
+            jnp.asarray(points, jnp.float32), jnp.zeros((n_points, 3), jnp.float32), jnp.asarray(mask)
+        )
+        for _ in range(3):
+            pose = jnp.asarray(_hand_pose(rng, np.array([0.4, 0.0, 0.0])), jnp.float32)
+            trained, count = grasp_encoding(cloud.points, cloud.mask, pose)
+            planned, planned_count = grasp_input_and_count(cloud, pose)
+            assert int(count) == int(planned_count)
+            np.testing.assert_allclose(np.asarray(planned), np.asarray(trained), atol=TOL)
+            seen.add(bool(int(count) > 128))
+    assert seen == {False, True}, "both regimes covered"
 
 
 def test_grasp_encoding_empty_region_is_zero():
