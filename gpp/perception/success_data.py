@@ -24,7 +24,9 @@ import numpy as np
 
 from gpp import frames
 from gpp.errors import GppError, unknown_name
+from gpp.geometry.antipodal import closing_region_rows, hand_columns
 from gpp.geometry.grasps import GraspSamplerConfig
+from gpp.geometry.gripper import DEFAULT_GRIPPER
 from gpp.perception.success import GRASP_POINTS, grasp_encoding, place_encoding
 
 PERCEPTION_MODES = ("full", "gt_segmentation")
@@ -66,9 +68,20 @@ class SPDataConfig:
 
 
 @jax.jit
-def _grasp_inputs(points: jax.Array, poses: jax.Array) -> tuple[jax.Array, jax.Array]:
+def _grasp_inputs(
+    points: jax.Array, certainty: jax.Array, poses: jax.Array
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Per pose: the grasp encoding (128, 3), its count, and the completion certainty of its rows (128,)."""
     mask = jnp.ones(points.shape[0], bool)
-    return jax.vmap(lambda pose: grasp_encoding(points, mask, pose))(poses)
+
+    def one(pose: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        inputs, count = grasp_encoding(points, mask, pose)
+        rows, _ = closing_region_rows(
+            hand_columns(pose, points), mask, DEFAULT_GRIPPER.closing_half_extents, GRASP_POINTS
+        )
+        return inputs, count, jnp.where(count > 0, certainty[rows], 0.0)
+
+    return jax.vmap(one)(poses)
 
 
 @jax.jit
@@ -97,18 +110,24 @@ def _planning_cloud(
     camera: Any,
     n_points: int,
     rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(n, 3) float32 points and outward normals of one perceived object, world frame [m]: fused with the
-    observation as the episodes do (depth given), else the raw completion with k-NN PCA normals."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(n, 3) float32 points and outward normals of one perceived object, world frame [m], and (n,) their
+    completion certainty (Ubar; 1 for sensed points): fused with the observation as the episodes do (depth
+    given), else the raw completion with k-NN PCA normals."""
     completed = np.asarray(obj.completion_points, np.float32)
     if depth is None:
-        return completed, np.asarray(_normals(completed), np.float32)
+        certainty = np.asarray(obj.completion_certainty, np.float32)
+        return completed, np.asarray(_normals(completed), np.float32), certainty
     from gpp.geometry.normals import visibility_normals
     from gpp.perception.pipeline import fuse_observation
 
     normals = visibility_normals(np.asarray(completed, np.float64))
     fused = fuse_observation(obj, normals, depth, world_from_camera, camera, n_points, rng)
-    return np.asarray(fused.points, np.float32), np.asarray(fused.normals, np.float32)
+    return (
+        np.asarray(fused.points, np.float32),
+        np.asarray(fused.normals, np.float32),
+        np.asarray(fused.completion_certainty, np.float32),
+    )
 
 
 @jax.jit
@@ -131,11 +150,13 @@ def _empty(num_place_points: int) -> dict[str, np.ndarray]:
     return {
         "grasp_inputs": np.zeros((0, GRASP_POINTS, 3), np.float32),
         "grasp_count": np.zeros(0, np.int32),
+        "grasp_certainty": np.zeros((0, GRASP_POINTS), np.float32),
         "grasp_label": np.zeros(0, bool),
         "grasp_antipodal": np.zeros(0, bool),
         "grasp_object": np.zeros(0, "<U64"),
         "grasp_category": np.zeros(0, "<U32"),
         "place_inputs": np.zeros((0, num_place_points, 3), np.float32),
+        "place_certainty": np.zeros((0, num_place_points), np.float32),
         "place_label": np.zeros(0, bool),
         "place_geometric": np.zeros(0, bool),
         "place_object": np.zeros(0, "<U64"),
@@ -154,11 +175,14 @@ def scene_samples(
 
     grasp_inputs (G, 128, 3) hand frame [m] (success.grasp_encoding of the completed cloud); grasp_count
     (G,) completed points in the closing region (grasps with the hand below the table are not kept: the
-    planner never executes them); grasp_label (G,) the ground-truth grasp judge (exactly one
-    object in the hand, no hand collision with objects / fixtures / table, antipodal on the true shape; the
-    arm is not checked: that is the planner's feasibility test); grasp_antipodal (G,). place_inputs (P,
-    1024, 3) (success.place_encoding); place_label (P,) physics judge; place_geometric (P,) geometric judge
-    on the true cloud. *_object, *_category: the object's name and category.
+    planner never executes them); grasp_certainty (G, 128) the completion certainty (Ubar, 1 for sensed
+    points) of each input row, zeros for an empty region (ours: what an uncertainty-aware network could read
+    beside the points; the paper's networks read the points alone); grasp_label (G,) the ground-truth grasp
+    judge (exactly one object in the hand, no hand collision with objects / fixtures / table, antipodal on
+    the true shape; the arm is not checked: that is the planner's feasibility test); grasp_antipodal (G,).
+    place_inputs (P, 1024, 3) (success.place_encoding); place_certainty (P, 1024) Ubar of each row;
+    place_label (P,) physics judge; place_geometric (P,) geometric judge on the true cloud. *_object,
+    *_category: the object's name and category.
     """
     from gpp.geometry.grasps import sample_grasps
     from gpp.geometry.judges import judge_grasps
@@ -223,7 +247,7 @@ def scene_samples(
         if obj.gt_id < 0 or len(gt[obj.gt_id][0]) == 0:
             continue
         model = scene.objects[obj.gt_id]
-        points, normals = _planning_cloud(obj, depth, world_from_camera, camera, n_place, rng)
+        points, normals, certainty = _planning_cloud(obj, depth, world_from_camera, camera, n_place, rng)
         if config.grasps_per_object > 0:
             # Only grasps the planner could execute: its feasibility test rejects hands below the table
             # (the arm/IK tests are the planner's, not perception's). Oversample, keep the first n.
@@ -235,9 +259,10 @@ def scene_samples(
             if g:
                 # fixed shapes (poses padded with identities, judged and dropped): one compilation
                 judgement = judge_grasps(judge_clouds, _pad_poses(hands, size), fixtures)
-                inputs, count = _grasp_inputs(points, _pad_poses(hands, size))
+                inputs, count, row_certainty = _grasp_inputs(points, certainty, _pad_poses(hands, size))
                 out["grasp_inputs"].append(np.asarray(inputs)[:g])
                 out["grasp_count"].append(np.asarray(count, np.int32)[:g])
+                out["grasp_certainty"].append(np.asarray(row_certainty, np.float32)[:g])
                 out["grasp_label"].append(np.asarray(judgement.success, bool)[:g])
                 out["grasp_antipodal"].append(np.asarray(judgement.antipodal, bool)[:g])
                 out["grasp_object"].append(np.full(g, model.name, "<U64"))
@@ -245,10 +270,10 @@ def scene_samples(
         if config.places_per_object > 0:
             places = sample_temporary_places(points, config.places_per_object, rng)
             if len(places):
-                place_jobs.append((obj.gt_id, points, places.placed_from_cloud))
+                place_jobs.append((obj.gt_id, points, certainty, places.placed_from_cloud))
     if place_jobs:
         models, world_poses, geometric = [], [], []
-        for gt_id, _points, placed_from_cloud in place_jobs:
+        for gt_id, _points, _certainty, placed_from_cloud in place_jobs:
             true_points = gt_world[gt_id][0]
             rows, labels = [], []
             for placed_from_current in placed_from_cloud:
@@ -267,12 +292,13 @@ def scene_samples(
             geometric.append(np.asarray(labels, bool))
         judgements = judge_placements_physics(models, world_poses, frames.TABLE_Z)
         size = config.places_per_object
-        for (gt_id, points, placed_from_cloud), judgement, geo in zip(
+        for (gt_id, points, certainty, placed_from_cloud), judgement, geo in zip(
             place_jobs, judgements, geometric, strict=True
         ):
             p = len(placed_from_cloud)
             inputs = _place_inputs(points, _pad_poses(placed_from_cloud, size))
             out["place_inputs"].append(np.asarray(inputs)[:p])
+            out["place_certainty"].append(np.tile(certainty, (p, 1)))  # place_encoding keeps the row order
             out["place_label"].append(np.asarray(judgement.stable, bool))
             out["place_geometric"].append(geo)
             out["place_object"].append(np.full(p, scene.objects[gt_id].name, "<U64"))

@@ -65,6 +65,12 @@ def test_pipeline_samples_are_consistent_and_resume(tmp_path, completer_dir):
     half = np.asarray(DEFAULT_GRIPPER.closing_half_extents)
     assert np.all(np.abs(data["grasp_inputs"]) <= half + 1e-5)
     np.testing.assert_allclose(data["place_inputs"][:, :, 2].min(axis=1), 0.0, atol=1e-5)
+    # the completion certainty of every input row: probabilities, zero only for an empty closing region
+    assert data["grasp_certainty"].shape == (n_grasp, 128)
+    assert data["place_certainty"].shape == data["place_inputs"].shape[:2]
+    for key in ("grasp_certainty", "place_certainty"):
+        assert np.all((data[key] >= 0) & (data[key] <= 1)) and len(np.unique(data[key])) > 2
+    assert np.all(data["grasp_certainty"][data["grasp_count"] == 0] == 0)
     assert set(data["place_category"]) <= {"boat", "bottle", "box", "car", "dinosaur", "mug", "wine_glass"}
     # resumption: a deleted shard is regenerated identically, the kept one is not rewritten
     kept = directory / "shard_00000.npz"
