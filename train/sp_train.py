@@ -33,6 +33,8 @@ class Args:
     # what the grasp network predicts: judge (the simulator's grasp judge) or antipodal (the paper's G_i)
     grasp_label: str | None = None
     networks: tuple[str, ...] = ("grasp", "place")  # the networks to train (e.g. only grasp)
+    # ours: the networks also read each input point's completion certainty (data generated since it is stored)
+    certainty_input: bool = False
 
 
 def main(args: Args) -> int:
@@ -45,6 +47,7 @@ def main(args: Args) -> int:
             ("data_budget_s", args.data_budget_s),
             ("shards", args.shards),
             ("grasp_label", args.grasp_label),
+            ("certainty_input", args.certainty_input or None),
         )
         if v is not None
     }

@@ -187,8 +187,13 @@ def perception_weights(kind: str, weights: str = "default", task: str = "packing
 
 
 # config fields added after the first digests, with their defaults (see weights_digest): the completer's
-# observed merge (nineteenth session), the SP networks' label (twentieth)
-_ADDED_LATER = {"merge_observed": False, "observed_certainty": 1.0, "label": "judge"}
+# observed merge (nineteenth session), the SP networks' label (twentieth) and certainty column (twenty-third)
+_ADDED_LATER = {
+    "merge_observed": False,
+    "observed_certainty": 1.0,
+    "label": "judge",
+    "certainty_input": False,
+}
 
 
 def weights_digest(path: str | Path) -> str:

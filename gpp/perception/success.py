@@ -64,6 +64,11 @@ class SuccessConfig:
     # parameters stay float32); `with_compute_dtype` switches a loaded network.
     compute_dtype: str = "float32"
     label: str = "judge"  # what it predicts: LABELS (label_key names the dataset field)
+    # Ours (the paper's networks read the points alone): each input row also carries the completion
+    # certainty of its point (Ubar, 1 for a sensed point; the SP data's <kind>_certainty), as a 4th column.
+    # In the hand frame (grasps) or at a placement the network cannot tell the sensed side of the object from
+    # the completed one; this column tells it.
+    certainty_input: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -95,24 +100,51 @@ def check_kinds(kinds: tuple[str, ...] | list[str]) -> None:
             raise unknown_name("SP network", kind, KINDS)
 
 
+def network_inputs(dataset: dict[str, np.ndarray], config: SuccessConfig) -> np.ndarray:
+    """The inputs (S, N, input_features) of a network of config from an SP dataset dict
+    (`gpp.perception.success_data`): <kind>_inputs, with <kind>_certainty as a 4th column when
+    config.certainty_input. GppError when the dataset has no certainty (made before it was stored)."""
+    inputs = np.asarray(dataset[f"{config.kind}_inputs"], np.float32)
+    if not config.certainty_input:
+        return inputs
+    key = f"{config.kind}_certainty"
+    if key not in dataset:
+        raise GppError(
+            f"this SP dataset has no {key} (generated before it was stored): a network with "
+            "certainty_input needs data generated again (gpp.perception.success_data)"
+        )
+    return np.concatenate([inputs, np.asarray(dataset[key], np.float32)[..., None]], axis=-1)
+
+
 def label_key(config: SuccessConfig) -> str:
     """The SP dataset field (`gpp.perception.success_data`) holding what a network of config predicts."""
     return "grasp_antipodal" if config.label == "antipodal" else f"{config.kind}_label"
 
 
+def input_features(config: SuccessConfig) -> int:
+    """Columns of a network's input rows: x, y, z [m], and the point's completion certainty when
+    config.certainty_input."""
+    return 4 if config.certainty_input else 3
+
+
 class SuccessNet(nnx.Module):
-    """One cloud (N, 3) in the network frame [m] -> one success logit ()."""
+    """One cloud (N, input_features) in the network frame [m] (x, y, z, optionally Ubar) -> one logit ()."""
 
     def __init__(self, config: SuccessConfig, *, rngs: nnx.Rngs):
-        self.unit = config.input_unit
+        features = input_features(config)
+        # m per network unit on x, y, z; the certainty column is a probability already (a static tuple,
+        # not part of the state)
+        self.units = (config.input_unit,) * 3 + (1.0,) * (features - 3)
         dtype = None if config.compute_dtype == "float32" else jnp.dtype(config.compute_dtype)
-        self.encoder = PCNEncoder(3, config.encoder_widths1, config.encoder_widths2, rngs=rngs, dtype=dtype)
+        self.encoder = PCNEncoder(
+            features, config.encoder_widths1, config.encoder_widths2, rngs=rngs, dtype=dtype
+        )
         self.head = SharedMLP(
             (config.encoder_widths2[-1], *config.head_widths, 1), rngs=rngs, last_linear=True, dtype=dtype
         )
 
     def __call__(self, points: jax.Array) -> jax.Array:
-        return self.head(self.encoder(points / self.unit))[0]
+        return self.head(self.encoder(points / jnp.asarray(self.units, points.dtype)))[0]
 
 
 @struct.dataclass

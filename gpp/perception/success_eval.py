@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from gpp.perception.calibration import plot_reliability
-from gpp.perception.success import SuccessParams, label_key
+from gpp.perception.success import SuccessParams, label_key, network_inputs
 from gpp.perception.success_training import gate, probabilities, success_logits, success_scores
 
 # Precision thresholds of the paper's supplement: 0.95 on Test-1, 0.90 on Test-2 (train: as Test-1).
@@ -27,11 +27,10 @@ PAPER = {
 def predict_dataset(params: SuccessParams, data: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """(probabilities (S,), labels (S,) bool) of the SP network's kind on an SP dataset dict; the labels
     are what the network predicts (`label_key`: the judge's, or the antipodal part alone)."""
-    kind = params.config.kind
-    inputs = data[f"{kind}_inputs"]
     labels = np.asarray(data[label_key(params.config)], bool)
-    if len(inputs) == 0:
+    if len(labels) == 0:
         return np.zeros(0, np.float32), labels
+    inputs = network_inputs(data, params.config)
     logits = success_logits(params, inputs)
     return probabilities(logits, params.config.temperature, gate(params, inputs)), labels
 

@@ -12,7 +12,14 @@ import time
 from pathlib import Path
 
 from gpp.errors import GppError, unknown_name
-from gpp.perception.success import KINDS, SuccessConfig, check_kinds, label_key, save_success
+from gpp.perception.success import (
+    KINDS,
+    SuccessConfig,
+    check_kinds,
+    label_key,
+    network_inputs,
+    save_success,
+)
 from gpp.perception.success_data import SPDataConfig, generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_training import calibrate, train_success
@@ -46,6 +53,8 @@ class SPRecipe:
     # what the grasp network learns to predict (`gpp.perception.success.LABELS`): "judge", the simulator's
     # grasp judge (the SP issue's label), or "antipodal", the antipodal part alone (the paper's G_i)
     grasp_label: str = "judge"
+    # both networks also read each input point's completion certainty (`SuccessConfig.certainty_input`, ours)
+    certainty_input: bool = False
 
     def data_config(self, split: str) -> SPDataConfig:
         """The SPDataConfig of one of SPLITS (val: the train objects in other scenes)."""
@@ -150,7 +159,10 @@ def run_sp_recipe(
     training. Returns the report."""
     check_kinds(networks)
     # checked before the data: an unknown label fails here, not after an hour of generation
-    grasp_model = dataclasses.replace(recipe.grasp_model, label=recipe.grasp_label)
+    grasp_model = dataclasses.replace(
+        recipe.grasp_model, label=recipe.grasp_label, certainty_input=recipe.certainty_input
+    )
+    place_model = dataclasses.replace(recipe.place_model, certainty_input=recipe.certainty_input)
     start = time.perf_counter()
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     jobs = [(data_dir / split, recipe.data_config(split)) for split in SPLITS]
@@ -163,12 +175,12 @@ def run_sp_recipe(
     models, training = {}, {}
     for kind, model_config, train_config in (
         ("grasp", grasp_model, recipe.grasp_train),
-        ("place", recipe.place_model, recipe.place_train),
+        ("place", place_model, recipe.place_train),
     ):
         if kind not in networks:
             continue
         key = label_key(model_config)
-        inputs = datasets["train"][f"{kind}_inputs"]
+        inputs = network_inputs(datasets["train"], model_config)
         labels = datasets["train"][key]
         if len(labels) == 0 or len(datasets["val"][key]) == 0:
             raise GppError(
@@ -178,7 +190,7 @@ def run_sp_recipe(
         model_config = dataclasses.replace(model_config, num_points=int(inputs.shape[1]))
         if train_seconds is not None:
             train_config = dataclasses.replace(train_config, max_seconds=train_seconds)
-        val = (datasets["val"][f"{kind}_inputs"], datasets["val"][key])
+        val = (network_inputs(datasets["val"], model_config), datasets["val"][key])
         params, info = train_success(
             model_config,
             train_config,
@@ -246,7 +258,7 @@ def recalibrate_sp_set(
         labels = dataset[label_key(params.config)]
         if len(labels) == 0:
             raise GppError(f"no {kind} samples in {data_dir}: generate more data")
-        refitted = calibrate(params, dataset[f"{kind}_inputs"], labels)
+        refitted = calibrate(params, network_inputs(dataset, params.config), labels)
         record = {
             "data": source,
             "samples": int(len(labels)),

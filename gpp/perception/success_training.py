@@ -28,15 +28,18 @@ from gpp.perception.success import (
     batched,
     distinct_rows,
     init_success,
+    input_features,
     success_logit,
 )
 from gpp.perception.training import TrainConfig, TrainState, _fit, make_optimizer
 
 
 def _augment_grasp(points: jax.Array, key: jax.Array) -> jax.Array:
-    """Half a turn about the approach axis (x, y -> -x, -y) swaps the fingers: same grasp outcome."""
+    """Half a turn about the approach axis (x, y -> -x, -y) swaps the fingers: same grasp outcome. Columns
+    after x, y, z (the point's certainty) are kept."""
     flip = jax.random.bernoulli(key)
-    sign = jnp.where(flip, jnp.array([-1.0, -1.0, 1.0]), jnp.ones(3))
+    turned = jnp.ones(points.shape[-1]).at[:2].set(-1.0)
+    sign = jnp.where(flip, turned, jnp.ones(points.shape[-1]))
     return points * sign
 
 
@@ -45,7 +48,7 @@ def _augment_place(points: jax.Array, key: jax.Array) -> jax.Array:
     angle = jax.random.uniform(key, (), minval=-jnp.pi, maxval=jnp.pi)
     c, s = jnp.cos(angle), jnp.sin(angle)
     rotation = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], points.dtype)
-    return points @ rotation.T
+    return points.at[:, :3].set(points[:, :3] @ rotation.T)  # the certainty column (if any) stays
 
 
 def train_success(
@@ -58,7 +61,8 @@ def train_success(
     validation: tuple[np.ndarray, np.ndarray] | None = None,
     validate_every: int = 5,
 ) -> tuple[SuccessParams, dict]:
-    """Train an SP network on inputs (S, N, 3) (success.grasp_encoding / place_encoding) and labels (S,)
+    """Train an SP network on inputs (S, N, F) (success.network_inputs: the grasp_encoding / place_encoding
+    points, F = 3, with the certainty column when the config asks, F = 4) and labels (S,)
     bool with BCE. Returns the params and {"loss": per-call means, "seconds", "steps"}.
 
     validation (inputs, labels): held-out samples whose BCE (raw logits, before temperature scaling) is
@@ -67,9 +71,10 @@ def train_success(
     the info gains "validation" [(step, bce), ...] and "selected_step"."""
     inputs = np.asarray(inputs, np.float32)
     labels = np.asarray(labels, np.float32)
-    if inputs.ndim != 3 or inputs.shape[1:] != (model_config.num_points, 3):
+    features = input_features(model_config)
+    if inputs.ndim != 3 or inputs.shape[1:] != (model_config.num_points, features):
         raise GppError(
-            f"SP {model_config.kind} inputs must have shape (S, {model_config.num_points}, 3), "
+            f"SP {model_config.kind} inputs must have shape (S, {model_config.num_points}, {features}), "
             f"got {inputs.shape}"
         )
     if len(labels) != len(inputs) or len(inputs) == 0:

@@ -388,3 +388,49 @@ def test_the_label_field_leaves_the_digest_of_judge_networks_alone(tmp_path):
     assert weights_digest(path) == with_field
     antipodal = dataclasses.replace(config, label="antipodal")
     assert weights_digest(save_success(tmp_path / "a", init_success(antipodal, seed=2))) != with_field
+
+
+def test_a_network_with_the_certainty_column_learns_from_it(tmp_path):
+    import json
+
+    from gpp.perception.checkpoint import weights_digest
+    from gpp.perception.success import network_inputs
+    from gpp.perception.success_training import _augment_grasp, _augment_place
+    from gpp.perception.training import TrainConfig
+
+    rng = np.random.default_rng(5)
+    n = 128
+    # the points say nothing; the label is whether the closing region's points were sensed (certainty 1)
+    labels = rng.random(n) < 0.5
+    dataset = {
+        "grasp_inputs": rng.normal(0, 0.02, (n, 128, 3)).astype(np.float32),
+        "grasp_certainty": np.where(labels[:, None], 1.0, rng.uniform(0.2, 0.6, (n, 128))).astype(np.float32),
+    }
+    config = SuccessConfig.for_kind("grasp", certainty_input=True, **SMALL)
+    inputs = network_inputs(dataset, config)
+    assert inputs.shape == (n, 128, 4)
+    np.testing.assert_array_equal(inputs[..., 3], dataset["grasp_certainty"])
+    np.testing.assert_array_equal(
+        network_inputs(dataset, SuccessConfig.for_kind("grasp")), dataset["grasp_inputs"]
+    )
+    with pytest.raises(GppError, match="grasp_certainty"):
+        network_inputs({"grasp_inputs": dataset["grasp_inputs"]}, config)
+    with pytest.raises(GppError, match=r"\(S, 128, 4\)"):
+        train_success(config, TrainConfig(steps=1), dataset["grasp_inputs"], labels, progress=None)
+    key = jax.random.key(0)
+    for augment in (_augment_grasp, _augment_place):
+        turned = np.asarray(augment(jnp.asarray(inputs[0]), key))
+        np.testing.assert_array_equal(turned[:, 3], inputs[0, :, 3])
+    train = TrainConfig(steps=80, batch_size=16, steps_per_call=20, learning_rate=3e-3, warmup_steps=1)
+    params, _ = train_success(config, train, inputs, labels, progress=None)
+    p = np.asarray(predict(params, jnp.asarray(inputs)))
+    assert np.mean((p > 0.5) == labels) > 0.9
+    # the column is stored in the checkpoint, and a network without it keeps its digest
+    path = save_success(tmp_path / "c", params)
+    assert load_success(path, "grasp").config.certainty_input
+    plain = save_success(tmp_path / "p", init_success(SuccessConfig.for_kind("grasp", **SMALL), seed=2))
+    before = weights_digest(plain)
+    document = json.loads((plain / "config.json").read_text())
+    assert document["config"].pop("certainty_input") is False
+    (plain / "config.json").write_text(json.dumps(document))
+    assert weights_digest(plain) == before
