@@ -58,7 +58,9 @@ class Scores(NamedTuple):
     place_probs: jnp.ndarray
 
 
-def _grasp_probs(estimator, cloud, uncertainties, poses, samples, sp_grasp, sp_params, config: CostConfig):
+def _grasp_probs(
+    estimator, cloud, uncertainties, poses, samples, sp_grasp, sp_params, sp_flags, config: CostConfig
+):
     if estimator in ("gq", "cu"):
         result = antipodal_batch(cloud.points, cloud.normals, cloud.mask, poses, config.antipodal)
         if estimator == "gq":
@@ -67,18 +69,22 @@ def _grasp_probs(estimator, cloud, uncertainties, poses, samples, sp_grasp, sp_p
     if estimator == "mc":
         counts = mc_grasp_counts(cloud, samples, poses, config.antipodal, config.mc)
         return laplace_probability(counts, samples.points.shape[0])
-    models = SPModels(sp_grasp, sp_params, None, None)
-    return sp_grasp_probability(models, cloud, poses)
+    models = SPModels(
+        sp_grasp, sp_params, None, None, grasp_ignores_repeats=sp_flags[0], grasp_certainty=sp_flags[1]
+    )
+    return sp_grasp_probability(models, cloud, poses, uncertainties.completion)
 
 
-def _place_probs(estimator, cloud, uncertainties, places, triangles, samples, sp_place, sp_params, config):
+def _place_probs(
+    estimator, cloud, uncertainties, places, triangles, samples, sp_place, sp_params, sp_flags, config
+):
     if estimator == "cu":
         return cu_place_probability(triangles, uncertainties)
     if estimator == "mc":
         counts = mc_place_counts(samples, places, config.mc, cloud)
         return laplace_probability(counts, samples.points.shape[0])
-    models = SPModels(None, None, sp_place, sp_params)
-    return sp_place_probability(models, cloud, places)
+    models = SPModels(None, None, sp_place, sp_params, place_certainty=sp_flags[2])
+    return sp_place_probability(models, cloud, places, uncertainties.completion)
 
 
 def _terms(probs: list[jnp.ndarray], factor: float, floor: float, size: int):
@@ -89,7 +95,7 @@ def _terms(probs: list[jnp.ndarray], factor: float, floor: float, size: int):
     return cost, functools.reduce(jnp.multiply, clipped)
 
 
-@functools.partial(jax.jit, static_argnames=("preset", "config", "sp_grasp", "sp_place"))
+@functools.partial(jax.jit, static_argnames=("preset", "config", "sp_grasp", "sp_place", "sp_flags"))
 def _score(
     preset,
     config,
@@ -103,16 +109,19 @@ def _score(
     sp_grasp,
     sp_place,
     sp_params,
+    sp_flags=(False, False, False),
 ):
     if preset.needs_samples and samples is None:
         samples = sample_shapes(key, cloud, uncertainties, config.mc)
     grasp_probs = [
-        _grasp_probs(e, cloud, uncertainties, poses, samples, sp_grasp, sp_params[0], config)
+        _grasp_probs(e, cloud, uncertainties, poses, samples, sp_grasp, sp_params[0], sp_flags, config)
         for e in preset.grasp
     ]
     place_probs = (
         [
-            _place_probs(e, cloud, uncertainties, places, triangles, samples, sp_place, sp_params[1], config)
+            _place_probs(
+                e, cloud, uncertainties, places, triangles, samples, sp_place, sp_params[1], sp_flags, config
+            )
             for e in preset.place
         ]
         if places.shape[0] > 0
@@ -174,10 +183,13 @@ def score_grasps_and_places(
         key = jax.random.key(0 if key is None else key)
     sp_grasp = sp_place = None
     sp_params = (None, None)
+    sp_flags = (False, False, False)
     if preset.needs_sp:
         if sp is None:
             raise GppError("the 'sp' cost needs the success predictors: pass sp=SPModels(...)")
         sp_grasp, sp_place, sp_params = sp.grasp, sp.place, (sp.grasp_params, sp.place_params)
+        # static: the CPU row buckets of a max-pool grasp network, and which predictors read Ubar
+        sp_flags = (sp.grasp_ignores_repeats, sp.grasp_certainty, sp.place_certainty)
     return _score(
         preset,
         config,
@@ -191,4 +203,5 @@ def score_grasps_and_places(
         sp_grasp,
         sp_place,
         sp_params,
+        sp_flags,
     )

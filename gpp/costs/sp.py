@@ -15,6 +15,7 @@ import jax
 import jax.numpy as jnp
 
 from gpp.costs.inputs import ObjectCloud
+from gpp.errors import GppError
 from gpp.geometry.antipodal import closing_region_rows, hand_columns
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
 
@@ -29,6 +30,7 @@ class SPModels:
 
     grasp: (params, (G, 128, 3) hand-frame points) -> (G,) P(grasp succeeds).
     place: (params, (P, N, 3) placed points, bottom centre at the origin) -> (P,) P(place stable).
+    With grasp_certainty / place_certainty the inputs have a 4th column: each row's completion certainty.
     """
 
     grasp: Predictor
@@ -39,6 +41,10 @@ class SPModels:
     # max-pool encoder such as the shipped PCN networks): on the CPU it then runs on only as many rows as
     # the closing region has distinct points (CPU_GRASP_ROW_BUCKETS). Leave False for other predictors.
     grasp_ignores_repeats: bool = False
+    # True when a predictor reads each input row's completion certainty (Ubar) as a 4th column (an SP network
+    # with `SuccessConfig.certainty_input`, ours); the scorer then passes the cloud's certainties
+    grasp_certainty: bool = False
+    place_certainty: bool = False
 
 
 def grasp_input(
@@ -51,27 +57,39 @@ def grasp_input(
 
 
 def grasp_input_and_count(
-    cloud: ObjectCloud, world_from_hand: jnp.ndarray, gripper: GripperConfig = DEFAULT_GRIPPER
+    cloud: ObjectCloud,
+    world_from_hand: jnp.ndarray,
+    gripper: GripperConfig = DEFAULT_GRIPPER,
+    certainty: jnp.ndarray | None = None,
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """grasp_input and the () int32 number of cloud points inside the closing region."""
+    """grasp_input and the () int32 number of cloud points inside the closing region. certainty: (N,)
+    per-point completion certainty; given, the input gains it as a 4th column, (128, 4)."""
     cols = hand_columns(world_from_hand, cloud.points)
     rows, count = closing_region_rows(cols, cloud.mask, gripper.closing_half_extents, GRASP_INPUT_POINTS)
     picked = jnp.stack(
         hand_columns(world_from_hand, jnp.take(cloud.points, rows, axis=0, mode="clip")), axis=-1
     )
+    if certainty is not None:
+        picked = jnp.concatenate([picked, jnp.take(certainty, rows, mode="clip")[:, None]], axis=-1)
     return jnp.where(count > 0, picked, 0.0), count
 
 
-def place_input(cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarray:
+def place_input(
+    cloud: ObjectCloud, placed_from_cloud: jnp.ndarray, certainty: jnp.ndarray | None = None
+) -> jnp.ndarray:
     """(N, 3) cloud at the placement with its bottom centre (x, y of the bounding-box centre, lowest z) at
-    the origin; padding rows repeat the first valid point so max-pool encoders ignore them."""
+    the origin; padding rows repeat the first valid point so max-pool encoders ignore them. certainty: (N,)
+    per-point completion certainty; given, a 4th column (N, 4) (padding rows: the first valid point's)."""
     placed = cloud.points @ placed_from_cloud[:3, :3].T + placed_from_cloud[:3, 3]
     big = 1e3
     lo = jnp.min(jnp.where(cloud.mask[:, None], placed, big), axis=0)
     hi = jnp.max(jnp.where(cloud.mask[:, None], placed, -big), axis=0)
     origin = jnp.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), lo[2]])
-    first = placed[jnp.argmax(cloud.mask)]
-    return jnp.where(cloud.mask[:, None], placed, first) - origin
+    first = jnp.argmax(cloud.mask)
+    out = jnp.where(cloud.mask[:, None], placed, placed[first]) - origin
+    if certainty is None:
+        return out
+    return jnp.concatenate([out, jnp.where(cloud.mask, certainty, certainty[first])[:, None]], axis=-1)
 
 
 # On the CPU the grasp network runs over the grasps in chunks of this many (`jax.lax.map`): a (G * 128, 1024)
@@ -86,9 +104,26 @@ CPU_GRASP_CHUNK = 50
 CPU_GRASP_ROW_BUCKETS = (16, 32, 48, 64, 80, 96, 112, GRASP_INPUT_POINTS)
 
 
-def sp_grasp_probability(models: SPModels, cloud: ObjectCloud, world_from_hand: jnp.ndarray) -> jnp.ndarray:
-    """(G, 4, 4) grasps -> (G,) predicted success probabilities."""
-    inputs, counts = jax.vmap(lambda pose: grasp_input_and_count(cloud, pose))(world_from_hand)
+def _certainty_of(flag: bool, certainty: jnp.ndarray | None, kind: str) -> jnp.ndarray | None:
+    if not flag:
+        return None
+    if certainty is None:
+        raise GppError(f"this SP {kind} predictor reads the points' completion certainty: pass certainty=")
+    return certainty
+
+
+def sp_grasp_probability(
+    models: SPModels,
+    cloud: ObjectCloud,
+    world_from_hand: jnp.ndarray,
+    certainty: jnp.ndarray | None = None,
+) -> jnp.ndarray:
+    """(G, 4, 4) grasps -> (G,) predicted success probabilities. certainty: (N,) the cloud's completion
+    certainty (Ubar), read by a predictor with models.grasp_certainty."""
+    column = _certainty_of(models.grasp_certainty, certainty, "grasp")
+    inputs, counts = jax.vmap(lambda pose: grasp_input_and_count(cloud, pose, certainty=column))(
+        world_from_hand
+    )
     n, n_rows = inputs.shape[:2]
 
     def run(chunk: jnp.ndarray) -> jnp.ndarray:
@@ -114,7 +149,13 @@ def sp_grasp_probability(models: SPModels, cloud: ObjectCloud, world_from_hand: 
     return jnp.zeros(n, out.dtype).at[order[:n]].set(out.reshape(-1)[:n])
 
 
-def sp_place_probability(models: SPModels, cloud: ObjectCloud, placed_from_cloud: jnp.ndarray) -> jnp.ndarray:
-    """(P, 4, 4) placements -> (P,) predicted stability probabilities."""
-    inputs = jax.vmap(lambda pose: place_input(cloud, pose))(placed_from_cloud)
+def sp_place_probability(
+    models: SPModels,
+    cloud: ObjectCloud,
+    placed_from_cloud: jnp.ndarray,
+    certainty: jnp.ndarray | None = None,
+) -> jnp.ndarray:
+    """(P, 4, 4) placements -> (P,) predicted stability probabilities (certainty: as sp_grasp_probability)."""
+    column = _certainty_of(models.place_certainty, certainty, "place")
+    inputs = jax.vmap(lambda pose: place_input(cloud, pose, column))(placed_from_cloud)
     return jnp.asarray(models.place(models.place_params, inputs)).reshape(-1)

@@ -406,7 +406,13 @@ def sp_models(
     if compute_dtype != "float32":
         grasp, place = with_compute_dtype(grasp, compute_dtype), with_compute_dtype(place, compute_dtype)
     return SPModels(
-        grasp=predict, grasp_params=grasp, place=predict, place_params=place, grasp_ignores_repeats=True
+        grasp=predict,
+        grasp_params=grasp,
+        place=predict,
+        place_params=place,
+        grasp_ignores_repeats=True,
+        grasp_certainty=grasp.config.certainty_input,
+        place_certainty=place.config.certainty_input,
     )
 
 

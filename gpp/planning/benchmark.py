@@ -55,23 +55,33 @@ def standin_sp() -> SPModels:
     )
 
 
-def _np_grasp_rows(points: np.ndarray, pose: np.ndarray, half: np.ndarray) -> np.ndarray:
-    """(128, 3) a grasp's closing-region points in the hand frame, index order, repeated to 128 rows (zeros
-    when the region is empty): NumPy reference of gpp.costs.sp.grasp_input."""
+def _np_grasp_rows(
+    points: np.ndarray, pose: np.ndarray, half: np.ndarray, certainty: np.ndarray | None = None
+) -> np.ndarray:
+    """(128, 3) a grasp's closing-region points in the hand frame: index order, repeated to 128 rows, or the
+    even subset of rank floor(k * n / 128) when n > 128 are inside (zeros when the region is empty); with
+    certainty (N,), a 4th column of the points' certainties: NumPy reference of gpp.costs.sp.grasp_input."""
     local = (points - pose[:3, 3]) @ pose[:3, :3]
-    inside = local[np.all(np.abs(local) <= half, axis=1)]
-    return inside[np.arange(128) % max(len(inside), 1)] if len(inside) else np.zeros((128, 3))
+    if certainty is not None:
+        local = np.concatenate([local, np.asarray(certainty)[:, None]], axis=1)
+    inside = local[np.all(np.abs(local[:, :3]) <= half, axis=1)]
+    n = len(inside)
+    if n == 0:
+        return np.zeros((128, local.shape[1]))
+    k = np.arange(128)
+    return inside[k * n // 128 if n > 128 else k % n]
 
 
-def _np_placed(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """(N, 3) the cloud at a placement with its bottom centre at the origin: NumPy reference of
-    gpp.costs.sp.place_input."""
+def _np_placed(points: np.ndarray, pose: np.ndarray, certainty: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) the cloud at a placement with its bottom centre at the origin (with certainty (N,): a 4th
+    column of the points' certainties): NumPy reference of gpp.costs.sp.place_input."""
     placed = points @ pose[:3, :3].T + pose[:3, 3]
-    return placed - [
+    placed = placed - [
         0.5 * (placed[:, 0].min() + placed[:, 0].max()),
         0.5 * (placed[:, 1].min() + placed[:, 1].max()),
         placed[:, 2].min(),
     ]
+    return placed if certainty is None else np.concatenate([placed, np.asarray(certainty)[:, None]], axis=1)
 
 
 def np_standin_sp(
@@ -122,18 +132,28 @@ def np_network_sp(
     poses: np.ndarray,
     placements: np.ndarray,
     half_extents: tuple[float, float, float],
+    certainty: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Plain reference of the SP networks: each grasp's closing-region points (hand frame, in index order,
-    repeated to 128 rows) and each place's cloud (bottom centre at the origin) encoded with NumPy and scored
-    by its own batch-1 call of the jitted predictor. Returns grasp and place probabilities."""
+    """Plain reference of the SP networks: each grasp's closing-region points (hand frame, `_np_grasp_rows`)
+    and each place's cloud (bottom centre at the origin) encoded with NumPy, with the points' certainty (N,)
+    as a 4th column for a predictor that reads it, and scored by its own batch-1 call of the jitted
+    predictor. Returns grasp and place probabilities."""
     grasp_fn, place_fn = jax.jit(models.grasp), jax.jit(models.place)
     half = np.asarray(half_extents)
+    grasp_column = certainty if models.grasp_certainty else None
+    place_column = certainty if models.place_certainty else None
     grasp = [
-        float(grasp_fn(models.grasp_params, _np_grasp_rows(points, pose, half)[None].astype(np.float32))[0])
+        float(
+            grasp_fn(
+                models.grasp_params, _np_grasp_rows(points, pose, half, grasp_column)[None].astype(np.float32)
+            )[0]
+        )
         for pose in poses
     ]
     place = [
-        float(place_fn(models.place_params, _np_placed(points, pose)[None].astype(np.float32))[0])
+        float(
+            place_fn(models.place_params, _np_placed(points, pose, place_column)[None].astype(np.float32))[0]
+        )
         for pose in placements
     ]
     return np.array(grasp), np.array(place)
@@ -153,7 +173,8 @@ class _ReferenceSP:
         if self.models is None:
             g, p = np_standin_sp(points, obj_from_hand, world_from_obj, half)
         else:
-            g, p = np_network_sp(self.models, points, obj_from_hand, world_from_obj, half)
+            certainty = np.asarray(cloud.uncertainty, np.float64)
+            g, p = np_network_sp(self.models, points, obj_from_hand, world_from_obj, half, certainty)
         floor = self.config.probability_floor
         return -0.5 * np.log(np.clip(g, floor, 1.0)), -0.5 * np.log(np.clip(p, floor, 1.0))
 

@@ -9,6 +9,7 @@ from gpp.costs.presets import PRESETS, get_preset, preset_names
 from gpp.costs.scoring import score_grasps_and_places
 from gpp.costs.sp import GRASP_INPUT_POINTS, SPModels, grasp_input, place_input
 from gpp.errors import GppError
+from gpp.geometry.gripper import DEFAULT_GRIPPER
 
 
 def test_preset_registry_and_weights():
@@ -152,3 +153,45 @@ def test_sp_grasp_row_buckets_on_the_cpu_give_the_full_row_probabilities(scene, 
     )
     got = np.asarray(sp_module.sp_grasp_probability(shipped, scene["cloud"], poses))
     np.testing.assert_allclose(got, want, rtol=1e-4, atol=1e-6)
+
+
+def test_the_scorer_passes_the_predictors_flags(scene, monkeypatch):
+    import dataclasses
+
+    import gpp.costs.sp as sp_module
+    from gpp.planning.benchmark import _np_grasp_rows, _np_placed
+
+    cloud, unc = scene["cloud"], scene["unc"]
+    poses = np.concatenate([scene["grasps"]] * 3)[:67]
+    places = scene["places"].placed_from_cloud
+    monkeypatch.setattr(sp_module, "CPU_GRASP_CHUNK", 8)
+
+    def mean_row(w, x):  # depends on every row, repeated or not: the row buckets change it
+        return jax.nn.sigmoid(w * jnp.mean(x[..., 1] + 2.0 * x[..., 2], axis=-1))
+
+    plain = SPModels(mean_row, 30.0, lambda w, x: jnp.ones(x.shape[0]), None)
+    bucketed = dataclasses.replace(plain, grasp_ignores_repeats=True)
+    scores = [
+        np.asarray(score_grasps_and_places("sp", cloud, unc, poses, places, sp=m).grasp_probs)
+        for m in (plain, bucketed)
+    ]
+    if jax.default_backend() == "cpu":  # the buckets are a CPU path: the scorer must take it when told
+        assert np.abs(scores[0] - scores[1]).max() > 1e-4
+
+    # predictors that read the certainty column get the cloud's completion certainty (Ubar) per row
+    def mean_certainty(w, x):
+        assert x.shape[-1] == 4
+        return jnp.mean(x[..., 3], axis=-1)
+
+    reading = SPModels(mean_certainty, None, mean_certainty, None, grasp_certainty=True, place_certainty=True)
+    got = score_grasps_and_places("sp", cloud, unc, poses[:5], places, sp=reading)
+    n = int(np.asarray(cloud.mask).sum())
+    points, certainty = np.asarray(cloud.points, np.float64)[:n], np.asarray(unc.completion)[:n]
+    half = np.asarray(DEFAULT_GRIPPER.closing_half_extents)
+    want_grasp = [_np_grasp_rows(points, pose, half, certainty)[:, 3].mean() for pose in poses[:5]]
+    want_place = [_np_placed(points, pose, certainty)[:, 3].mean() for pose in places]
+    np.testing.assert_allclose(np.asarray(got.grasp_probs), want_grasp, atol=1e-6)
+    assert len(np.unique(np.round(want_grasp, 4))) > 1
+    np.testing.assert_allclose(np.asarray(got.place_probs)[: len(places)], want_place, atol=1e-5)
+    with pytest.raises(GppError, match="certainty"):
+        sp_module.sp_grasp_probability(reading, cloud, jnp.asarray(poses[:2], jnp.float32))
