@@ -22,7 +22,7 @@ import numpy as np
 import gpp  # noqa: F401  (process flags before jax)
 from gpp.errors import GppError
 from gpp.perception.checkpoint import WEIGHTS_DIR
-from gpp.perception.success import check_kinds, load_success, predict
+from gpp.perception.success import check_kinds, load_success, network_inputs, predict
 from gpp.perception.success_data import generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_recipes import SPLITS, get_recipe
@@ -99,7 +99,10 @@ def main(args: Args) -> int:
     print(report["table"])
     speed = {}
     for kind, params in models.items():
-        sample = next((d[f"{kind}_inputs"][:64] for d in datasets.values() if len(d[f"{kind}_inputs"])), None)
+        sample = next(
+            (network_inputs(d, params.config)[:64] for d in datasets.values() if len(d[f"{kind}_inputs"])),
+            None,
+        )
         if sample is not None and len(sample):
             speed[kind] = _speed(params, sample)
             s = speed[kind]
