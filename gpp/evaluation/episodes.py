@@ -160,6 +160,10 @@ class EpisodeConfig:
             out["perception_weights"] = {kind: weights_digest(path) for kind, path in paths.items()}
         if self.cost == "sp":  # the sp cost's networks by digest too: a refitted temperature starts anew
             out["sp_networks"] = {kind: weights_digest(path) for kind, path in self.sp_weight_paths().items()}
+            # and the grasp input the planner builds for them: since the twenty-third session an even subset
+            # of a closing region with more than 128 points (the training data's), the first 128 before;
+            # results made with the old input (no such key) are not resumed by, or mixed with, current runs
+            out["sp_grasp_input"] = SP_GRASP_INPUT
         from gpp.perception.success import SP_WEIGHT_SETS
 
         if out.get("sp_weights") not in (None, *SP_WEIGHT_SETS):  # a folder: named by the digests above only
@@ -284,6 +288,8 @@ def task_cost_config(task_config: Any) -> Any:
 
 # EpisodeConfig fields added after results files were first written: left out of the results key while at
 # their default, so the keys (and resumption) of earlier runs are unchanged
+# version of the planner's SP grasp input (`gpp.geometry.antipodal.closing_region_rows`), in sp results keys
+SP_GRASP_INPUT = 2
 _KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype", "sp_weights", "merge_observed")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 

@@ -65,14 +65,21 @@ def test_committed_step_column_resumes_with_the_dgcnn_segmenter():
     assert config_key(EpisodeConfig(**command).results_config(0)) != config_key(episodes[0]["config"])
 
 
-def test_committed_sp_column_resumes_with_its_weight_sets():
-    """The same for the SP column (narrow SP set, keyed by the SP networks' digests as well)."""
-    from gpp.evaluation.episodes import EpisodeConfig
+def test_committed_sp_column_is_keyed_as_made_with_the_old_grasp_input():
+    """The SP column (narrow SP set, keyed by the SP networks' digests as well) was made before the planner's
+    SP grasp input became the training data's (twenty-third session): its command keys it exactly but for
+    the input's version, so a current run starts a new column instead of reporting the old one as its own."""
+    from gpp.evaluation.episodes import SP_GRASP_INPUT, EpisodeConfig
 
     episodes, _ = complete_records(read_records(RESULTS / "packing_test1_sp_full_narrow.jsonl")[0])
+    committed = episodes[0]["config"]
+    assert "sp_grasp_input" not in committed
     command = dict(task="packing", cost="sp", perception="full", split="test1", iterations=5)
     command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
     narrow = EpisodeConfig(**command, segmenter_weights="dgcnn", sp_weights="narrow").results_config(0)
-    assert config_key(narrow) == config_key(episodes[0]["config"])
+    assert narrow.pop("sp_grasp_input") == SP_GRASP_INPUT
+    assert config_key(narrow) == config_key(committed)
+    assert config_key({**narrow, "sp_grasp_input": SP_GRASP_INPUT}) != config_key(committed)
     default_sp = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
-    assert config_key(default_sp) != config_key(episodes[0]["config"])
+    default_sp.pop("sp_grasp_input")
+    assert config_key(default_sp) != config_key(committed)
