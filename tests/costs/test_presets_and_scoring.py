@@ -195,3 +195,22 @@ def test_the_scorer_passes_the_predictors_flags(scene, monkeypatch):
     np.testing.assert_allclose(np.asarray(got.place_probs)[: len(places)], want_place, atol=1e-5)
     with pytest.raises(GppError, match="certainty"):
         sp_module.sp_grasp_probability(reading, cloud, jnp.asarray(poses[:2], jnp.float32))
+
+
+def test_a_folder_of_certainty_networks_scores_through_sp_models(scene, tmp_path):
+    # a set trained with --certainty-input (here: a grasp network; the place network is the shipped one) is
+    # loaded with its flag, and the scorer hands it the cloud's Ubar: other certainties, other probabilities
+    from gpp.perception.success import SuccessConfig, init_success, save_success, sp_models
+
+    small = {"encoder_widths1": (8, 16), "encoder_widths2": (16, 32), "head_widths": (32,)}
+    config = SuccessConfig.for_kind("grasp", certainty_input=True, **small)
+    save_success(tmp_path / "sp_grasp" / "default", init_success(config, seed=3))
+    models = sp_models(weights=str(tmp_path))
+    assert models.grasp_certainty and not models.place_certainty
+    args = (scene["grasps"][:8], scene["places"].placed_from_cloud)
+    first = score_grasps_and_places("sp", scene["cloud"], scene["unc"], *args, sp=models)
+    halved = scene["unc"]._replace(completion=scene["unc"].completion * 0.5)
+    second = score_grasps_and_places("sp", scene["cloud"], halved, *args, sp=models)
+    assert np.all(np.isfinite(np.asarray(first.grasp_costs)))
+    assert not np.allclose(np.asarray(first.grasp_probs), np.asarray(second.grasp_probs))
+    np.testing.assert_allclose(np.asarray(first.place_probs), np.asarray(second.place_probs))
