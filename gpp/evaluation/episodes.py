@@ -286,10 +286,10 @@ def task_cost_config(task_config: Any) -> Any:
     return dataclasses.replace(CostConfig(), antipodal=antipodal, mc=mc)
 
 
-# EpisodeConfig fields added after results files were first written: left out of the results key while at
-# their default, so the keys (and resumption) of earlier runs are unchanged
 # version of the planner's SP grasp input (`gpp.geometry.antipodal.closing_region_rows`), in sp results keys
 SP_GRASP_INPUT = 2
+# EpisodeConfig fields added after results files were first written: left out of the results key while at
+# their default, so the keys (and resumption) of earlier runs are unchanged
 _KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype", "sp_weights", "merge_observed")
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 

@@ -437,9 +437,18 @@ def _resampled(points: np.ndarray, seed: int) -> np.ndarray:
 
 
 @jax.jit
-def _cloud_grasp_inputs(points: jax.Array, poses: jax.Array) -> jax.Array:
+def _cloud_grasp_inputs(points: jax.Array, poses: jax.Array) -> tuple[jax.Array, jax.Array]:
     mask = jnp.ones(points.shape[0], bool)
-    return jax.vmap(lambda pose: grasp_encoding(points, mask, pose)[0])(poses)
+    return jax.vmap(lambda pose: grasp_encoding(points, mask, pose))(poses)
+
+
+def _certain_column(inputs: np.ndarray, occupied: np.ndarray | None = None) -> np.ndarray:
+    """inputs (S, N, 3) with a 4th column of certainty 1 (a mesh's cloud is known), 0 on rows of samples
+    whose closing region is empty (occupied False), as the SP data store them."""
+    column = np.ones(inputs.shape[:2] + (1,), np.float32)
+    if occupied is not None:
+        column[~np.asarray(occupied, bool)] = 0.0
+    return np.concatenate([inputs, column], axis=-1)
 
 
 @jax.jit
@@ -452,12 +461,16 @@ def score_cloud_grasps(
     points: np.ndarray, world_from_hand: np.ndarray, params: SuccessParams | None = None, seed: int = 0
 ) -> np.ndarray:
     """Host: P(grasp succeeds) (G,) of (G, 4, 4) hand poses on a (N, 3) cloud [m] (same frame), the cloud
-    resampled to 1024 points first (seeded). params: default the shipped grasp network."""
+    resampled to 1024 points first (seeded). params: default the shipped grasp network; one that reads the
+    points' certainty (`SuccessConfig.certainty_input`) gets 1 for every point (a known cloud: a mesh's)."""
     params = params or load_success(default_sp_weights("grasp"), "grasp")
     poses = np.asarray(world_from_hand, np.float32).reshape(-1, 4, 4)
     if len(poses) == 0:
         return np.zeros(0, np.float32)
-    inputs = np.asarray(_cloud_grasp_inputs(jnp.asarray(_resampled(points, seed)), jnp.asarray(poses)))
+    inputs, count = _cloud_grasp_inputs(jnp.asarray(_resampled(points, seed)), jnp.asarray(poses))
+    inputs = np.asarray(inputs)
+    if params.config.certainty_input:
+        inputs = _certain_column(inputs, np.asarray(count) > 0)
     return batched(_predict_jit, params, inputs)
 
 
@@ -465,7 +478,8 @@ def score_cloud_places(
     points: np.ndarray, placed_from_cloud: np.ndarray, params: SuccessParams | None = None, seed: int = 0
 ) -> np.ndarray:
     """Host: P(place stable) (P,) of (P, 4, 4) placements of a (N, 3) cloud [m], resampled to the place
-    network's input size (seeded). params: default the shipped place network."""
+    network's input size (seeded). params: default the shipped place network (certainty: as
+    score_cloud_grasps)."""
     params = params or load_success(default_sp_weights("place"), "place")
     poses = np.asarray(placed_from_cloud, np.float32).reshape(-1, 4, 4)
     if len(poses) == 0:
@@ -476,6 +490,8 @@ def score_cloud_places(
             f"the place network takes {params.config.num_points} points, the cloud has {len(cloud)}"
         )
     inputs = np.asarray(_cloud_place_inputs(jnp.asarray(cloud), jnp.asarray(poses)))
+    if params.config.certainty_input:
+        inputs = _certain_column(inputs)
     return batched(_predict_jit, params, inputs, batch_size=64)
 
 

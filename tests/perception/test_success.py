@@ -425,6 +425,14 @@ def test_a_network_with_the_certainty_column_learns_from_it(tmp_path):
     params, _ = train_success(config, train, inputs, labels, progress=None)
     p = np.asarray(predict(params, jnp.asarray(inputs)))
     assert np.mean((p > 0.5) == labels) > 0.9
+    # the CLI's scorers (gpp grasps / places --score sp) give a known cloud certainty 1
+    from gpp.perception.success import score_cloud_grasps, score_cloud_places
+
+    cloud = rng.normal(0, 0.02, (600, 3)) + np.array([0.4, 0.0, 0.0])
+    poses = np.stack([_hand_pose(rng, np.array([0.4, 0.0, 0.0])) for _ in range(3)])
+    assert score_cloud_grasps(cloud, poses, params).shape == (3,)
+    place = init_success(SuccessConfig.for_kind("place", certainty_input=True, **SMALL), seed=1)
+    assert np.all(np.isfinite(score_cloud_places(cloud, np.tile(np.eye(4), (2, 1, 1)), place)))
     # the column is stored in the checkpoint, and a network without it keeps its digest
     path = save_success(tmp_path / "c", params)
     assert load_success(path, "grasp").config.certainty_input
