@@ -58,9 +58,7 @@ class Scores(NamedTuple):
     place_probs: jnp.ndarray
 
 
-def _grasp_probs(
-    estimator, cloud, uncertainties, poses, samples, sp_grasp, sp_params, sp_flags, config: CostConfig
-):
+def _grasp_probs(estimator, cloud, uncertainties, poses, samples, sp: SPModels | None, config: CostConfig):
     if estimator in ("gq", "cu"):
         result = antipodal_batch(cloud.points, cloud.normals, cloud.mask, poses, config.antipodal)
         if estimator == "gq":
@@ -69,22 +67,16 @@ def _grasp_probs(
     if estimator == "mc":
         counts = mc_grasp_counts(cloud, samples, poses, config.antipodal, config.mc)
         return laplace_probability(counts, samples.points.shape[0])
-    models = SPModels(
-        sp_grasp, sp_params, None, None, grasp_ignores_repeats=sp_flags[0], grasp_certainty=sp_flags[1]
-    )
-    return sp_grasp_probability(models, cloud, poses, uncertainties.completion)
+    return sp_grasp_probability(sp, cloud, poses, uncertainties.completion)
 
 
-def _place_probs(
-    estimator, cloud, uncertainties, places, triangles, samples, sp_place, sp_params, sp_flags, config
-):
+def _place_probs(estimator, cloud, uncertainties, places, triangles, samples, sp: SPModels | None, config):
     if estimator == "cu":
         return cu_place_probability(triangles, uncertainties)
     if estimator == "mc":
         counts = mc_place_counts(samples, places, config.mc, cloud)
         return laplace_probability(counts, samples.points.shape[0])
-    models = SPModels(None, None, sp_place, sp_params, place_certainty=sp_flags[2])
-    return sp_place_probability(models, cloud, places, uncertainties.completion)
+    return sp_place_probability(sp, cloud, places, uncertainties.completion)
 
 
 def _terms(probs: list[jnp.ndarray], factor: float, floor: float, size: int):
@@ -95,7 +87,7 @@ def _terms(probs: list[jnp.ndarray], factor: float, floor: float, size: int):
     return cost, functools.reduce(jnp.multiply, clipped)
 
 
-@functools.partial(jax.jit, static_argnames=("preset", "config", "sp_grasp", "sp_place", "sp_flags"))
+@functools.partial(jax.jit, static_argnames=("preset", "config", "sp_spec"))
 def _score(
     preset,
     config,
@@ -106,24 +98,18 @@ def _score(
     triangles,
     key,
     samples,
-    sp_grasp,
-    sp_place,
+    sp_spec,
     sp_params,
-    sp_flags=(False, False, False),
 ):
     if preset.needs_samples and samples is None:
         samples = sample_shapes(key, cloud, uncertainties, config.mc)
-    grasp_probs = [
-        _grasp_probs(e, cloud, uncertainties, poses, samples, sp_grasp, sp_params[0], sp_flags, config)
-        for e in preset.grasp
-    ]
+    # the predictors as the caller gave them: the static part (functions and flags) with the traced params
+    sp = None
+    if sp_spec is not None:
+        sp = dataclasses.replace(sp_spec, grasp_params=sp_params[0], place_params=sp_params[1])
+    grasp_probs = [_grasp_probs(e, cloud, uncertainties, poses, samples, sp, config) for e in preset.grasp]
     place_probs = (
-        [
-            _place_probs(
-                e, cloud, uncertainties, places, triangles, samples, sp_place, sp_params[1], sp_flags, config
-            )
-            for e in preset.place
-        ]
+        [_place_probs(e, cloud, uncertainties, places, triangles, samples, sp, config) for e in preset.place]
         if places.shape[0] > 0
         else []
     )
@@ -181,15 +167,13 @@ def score_grasps_and_places(
         key = jax.random.key(key) if isinstance(key, int) else key
     elif key is None or isinstance(key, int):
         key = jax.random.key(0 if key is None else key)
-    sp_grasp = sp_place = None
-    sp_params = (None, None)
-    sp_flags = (False, False, False)
+    sp_spec, sp_params = None, (None, None)
     if preset.needs_sp:
         if sp is None:
             raise GppError("the 'sp' cost needs the success predictors: pass sp=SPModels(...)")
-        sp_grasp, sp_place, sp_params = sp.grasp, sp.place, (sp.grasp_params, sp.place_params)
-        # static: the CPU row buckets of a max-pool grasp network, and which predictors read Ubar
-        sp_flags = (sp.grasp_ignores_repeats, sp.grasp_certainty, sp.place_certainty)
+        # static: the predictors and every flag of SPModels (row buckets, certainty columns); traced: params
+        sp_spec = dataclasses.replace(sp, grasp_params=None, place_params=None)
+        sp_params = (sp.grasp_params, sp.place_params)
     return _score(
         preset,
         config,
@@ -200,8 +184,6 @@ def score_grasps_and_places(
         triangles,
         key,
         samples,
-        sp_grasp,
-        sp_place,
+        sp_spec,
         sp_params,
-        sp_flags,
     )

@@ -187,10 +187,21 @@ def grasp_encoding(
     (repeated cyclically, which a max-pool encoder ignores), an even subset otherwise; the planner's SP cost
     reads the same rows. Zeros when the closing region is empty. count: () int32 number of inside points.
     """
+    return grasp_encoding_rows(points, mask, world_from_hand, gripper, num_points)[:2]
+
+
+def grasp_encoding_rows(
+    points: jax.Array,
+    mask: jax.Array,
+    world_from_hand: jax.Array,
+    gripper: GripperConfig = DEFAULT_GRIPPER,
+    num_points: int = GRASP_POINTS,
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """grasp_encoding and the (num_points,) cloud rows it holds (to gather per-point values beside it)."""
     cols = hand_columns(world_from_hand, points)
     rows, count = closing_region_rows(cols, mask, gripper.closing_half_extents, num_points)
     hand = jnp.stack([c[rows] for c in cols], axis=-1)
-    return jnp.where(count > 0, hand, 0.0), count
+    return jnp.where(count > 0, hand, 0.0), count, rows
 
 
 def place_encoding(points: jax.Array, mask: jax.Array, placed_from_cloud: jax.Array) -> jax.Array:

@@ -24,10 +24,8 @@ import numpy as np
 
 from gpp import frames
 from gpp.errors import GppError, unknown_name
-from gpp.geometry.antipodal import closing_region_rows, hand_columns
 from gpp.geometry.grasps import GraspSamplerConfig
-from gpp.geometry.gripper import DEFAULT_GRIPPER
-from gpp.perception.success import GRASP_POINTS, grasp_encoding, place_encoding
+from gpp.perception.success import GRASP_POINTS, grasp_encoding_rows, place_encoding
 
 PERCEPTION_MODES = ("full", "gt_segmentation")
 FORMAT_VERSION = 1
@@ -75,10 +73,7 @@ def _grasp_inputs(
     mask = jnp.ones(points.shape[0], bool)
 
     def one(pose: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        inputs, count = grasp_encoding(points, mask, pose)
-        rows, _ = closing_region_rows(
-            hand_columns(pose, points), mask, DEFAULT_GRIPPER.closing_half_extents, GRASP_POINTS
-        )
+        inputs, count, rows = grasp_encoding_rows(points, mask, pose)
         return inputs, count, jnp.where(count > 0, certainty[rows], 0.0)
 
     return jax.vmap(one)(poses)
