@@ -187,15 +187,11 @@ def grasp_encoding(
     (repeated cyclically, which a max-pool encoder ignores), an even subset otherwise; the planner's SP cost
     reads the same rows. Zeros when the closing region is empty. count: () int32 number of inside points.
     """
-    return grasp_encoding_rows(points, mask, world_from_hand, gripper, num_points)[:2]
+    return grasp_encoding_rows(points, mask, world_from_hand, gripper=gripper, num_points=num_points)[:2]
 
 
 def grasp_encoding_rows(
-    points: jax.Array,
-    mask: jax.Array,
-    world_from_hand: jax.Array,
-    gripper: GripperConfig = DEFAULT_GRIPPER,
-    num_points: int = GRASP_POINTS,
+    points: jax.Array, mask: jax.Array, world_from_hand: jax.Array, *, gripper: GripperConfig, num_points: int
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """grasp_encoding and the (num_points,) cloud rows it holds (to gather per-point values beside it)."""
     cols = hand_columns(world_from_hand, points)
