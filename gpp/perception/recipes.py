@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from gpp.errors import unknown_name
-from gpp.perception.checkpoint import load_checkpoint, save_checkpoint
+from gpp.perception.checkpoint import load_checkpoint, read_config, save_checkpoint, weights_digest
 from gpp.perception.completion import CompletionConfig
 from gpp.perception.data import DataConfig, generate_dataset, load_dataset
 from gpp.perception.evaluate import (
@@ -225,8 +225,11 @@ def run_recipe(
             seg,
             {
                 **metadata,
-                "training": dataclasses.asdict(recipe.segmentation_training),
+                "training": _stage(recipe.segmentation_training, history),
                 "validation": report["segmentation_validation"],
+                **_provenance(
+                    None if "segmentation" in fresh else resume, "segmentation", recipe.segmentation
+                ),
             },
         )
         _write_report(out_dir, recipe, report, suffix)
@@ -245,6 +248,7 @@ def run_recipe(
         report["timings_s"]["completion_shape"] = history["seconds"]
         report["steps"]["completion_shape"] = history["steps"]
         report["completion_shape_loss"] = history["loss"]
+        shape_stage = _stage(recipe.shape_training, history)
         comp, history = train_completer(
             recipe.completion,
             recipe.uncertainty_training,
@@ -267,11 +271,9 @@ def run_recipe(
             comp,
             {
                 **metadata,
-                "training": [
-                    dataclasses.asdict(recipe.shape_training),
-                    dataclasses.asdict(recipe.uncertainty_training),
-                ],
+                "training": [shape_stage, _stage(recipe.uncertainty_training, history)],
                 "validation": report["completion_validation"],
+                **_provenance(None if "completion" in fresh else resume, "completion", recipe.completion),
             },
         )
     report["timings_s"]["total"] = time.perf_counter() - start
@@ -279,15 +281,41 @@ def run_recipe(
     return report
 
 
-def _resumed(resume: str | Path | None, kind: str, config):
-    if resume is None:
-        return None
+def _resumed_dir(resume: str | Path, kind: str, config) -> Path:
     # a weights directory as out_dir writes it (<kind>/<task>), or as shipped (<kind>/default)
     task_dir, shipped = Path(resume) / kind / config.task, Path(resume) / kind / "default"
     if not (task_dir / "config.json").is_file() and (shipped / "config.json").is_file():
-        task_dir = shipped
-    params = load_checkpoint(task_dir, kind, config=config)
+        return shipped
+    return task_dir
+
+
+def _resumed(resume: str | Path | None, kind: str, config):
+    if resume is None:
+        return None
+    params = load_checkpoint(_resumed_dir(resume, kind, config), kind, config=config)
     return params.replace(config=config)
+
+
+def _stage(training: TrainConfig, history: dict) -> dict:
+    """A training stage as the checkpoint's metadata records it: the configured limits (`steps` is the
+    cap) and what ran (`steps_run`, `seconds_run`: a stage stopped by max_seconds runs fewer steps)."""
+    return {
+        **dataclasses.asdict(training),
+        "steps_run": int(history["steps"]),
+        "seconds_run": float(history["seconds"]),
+    }
+
+
+def _provenance(resume: str | Path | None, kind: str, config) -> dict:
+    """{"resumed_from": ...} for a network initialised from a checkpoint: its digest and its own training
+    metadata (with its own "resumed_from", so the chain of stages back to random weights stays in the
+    checkpoint); {} for a network trained from random weights."""
+    if resume is None:
+        return {}
+    source = _resumed_dir(resume, kind, config)
+    _, _, metadata = read_config(source)
+    kept = {k: metadata[k] for k in ("training", "validation", "resumed_from") if k in metadata}
+    return {"resumed_from": {"digest": weights_digest(source), **kept}}
 
 
 def _write_report(out_dir: Path, recipe: Recipe, report: dict, suffix: str) -> None:

@@ -135,8 +135,28 @@ def test_recipe_job_resumes_one_network_and_starts_the_other_fresh(tmp_path):
         **quiet,
     )
     assert report["steps"]["segmentation"] == recipe.segmentation_training.steps
-    _, config, _ = read_config(tmp_path / "second" / "segmentation" / "packing")
+    _, config, metadata = read_config(tmp_path / "second" / "segmentation" / "packing")
     assert config.local_shape
+    assert "resumed_from" not in metadata  # started fresh
+    assert metadata["training"]["steps_run"] == recipe.segmentation_training.steps
+    # a resumed network keeps the chain of its stages: the source's digest and training metadata
+    from gpp.perception.checkpoint import weights_digest
+
+    first = tmp_path / "first" / "completion" / "packing"
+    report = run_recipe(
+        recipe, tmp_path / "data", tmp_path / "third", parts=("completion",), resume=first.parents[1], **quiet
+    )
+    _, _, before = read_config(first)
+    _, _, after = read_config(tmp_path / "third" / "completion" / "packing")
+    assert [s["steps_run"] for s in after["training"]] == [
+        report["steps"]["completion_shape"],
+        report["steps"]["completion_uncertainty"],
+    ]
+    assert after["resumed_from"] == {
+        "digest": weights_digest(first),
+        "training": before["training"],
+        "validation": before["validation"],
+    }
 
 
 def test_coverage_weight_weighs_the_backward_half(rng):
