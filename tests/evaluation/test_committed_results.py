@@ -8,6 +8,10 @@ from gpp.perception.checkpoint import perception_weights, weights_digest
 from gpp.perception.success import default_sp_weights
 
 RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
+# the completer that perceived every committed column: the fifth session's, shipped as the default until the
+# twenty-fourth session (assets/weights/completion/default in the git history up to commit e98bed9); the
+# shipped completer has continued from it (its checkpoint's metadata: resumed_from)
+COMMITTED_COMPLETER = "cebec46bef63"
 
 # episodes each file holds, as docs/episodes.md states (session that completed it)
 EPISODES = {
@@ -25,7 +29,7 @@ def test_committed_result_files_load_with_complete_episodes():
     files = sorted(RESULTS.glob("*.jsonl"))
     assert files, f"no result files under {RESULTS}"
     weights = {
-        "completion": weights_digest(perception_weights("completion")),
+        "completion": COMMITTED_COMPLETER,
         "segmentation": weights_digest(perception_weights("segmentation", "dgcnn")),
     }
     counts = {}
@@ -41,8 +45,8 @@ def test_committed_result_files_load_with_complete_episodes():
         if "sp_weights" in config:  # a non-default SP weight set is named too (gpp eval writes it unnamed)
             name += f"_{config['sp_weights']}"
         assert path.name == f"{name}.jsonl"
-        # every committed column was perceived with the shipped completer and the "dgcnn" segmenter set (the
-        # default until the eighteenth session), so `gpp eval --segmenter-weights dgcnn` resumes it
+        # every committed column was perceived with the previous completer and the "dgcnn" segmenter set (the
+        # default until the eighteenth session)
         assert config["perception_weights"] == weights, path.name
         if config["cost"] == "sp":  # and the SP networks by digest (re-keyed in the nineteenth session)
             sp_set = config["sp_weights"]
@@ -52,16 +56,25 @@ def test_committed_result_files_load_with_complete_episodes():
     assert {name: counts.get(name) for name in EPISODES} == EPISODES
 
 
-def test_committed_step_column_resumes_with_the_dgcnn_segmenter():
+def _with_committed_completer(config: dict) -> dict:
+    weights = {**config["perception_weights"], "completion": COMMITTED_COMPLETER}
+    return {**config, "perception_weights": weights}
+
+
+def test_committed_step_column_is_keyed_by_its_command_and_never_resumed_by_the_shipped_completer():
     """The gpp eval command that docs/episodes.md gives for the packing Step column, with
-    --segmenter-weights dgcnn, keys its episodes exactly as the committed file does (so it resumes it)."""
+    --segmenter-weights dgcnn, keys its episodes exactly as the committed file does but for the completer's
+    digest (the command with --completer-weights <the previous completer> resumes it); with the shipped
+    completer it starts a new column instead of mixing with the committed one."""
     from gpp.evaluation.episodes import EpisodeConfig
 
+    assert weights_digest(perception_weights("completion")) != COMMITTED_COMPLETER
     episodes, _ = complete_records(read_records(RESULTS / "packing_test1_step_full.jsonl")[0])
     command = dict(task="packing", cost="step", perception="full", split="test1", iterations=5)
     command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
     dgcnn = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
-    assert config_key(dgcnn) == config_key(episodes[0]["config"])
+    assert config_key(_with_committed_completer(dgcnn)) == config_key(episodes[0]["config"])
+    assert config_key(dgcnn) != config_key(episodes[0]["config"])
     assert config_key(EpisodeConfig(**command).results_config(0)) != config_key(episodes[0]["config"])
 
 
@@ -77,9 +90,11 @@ def test_committed_sp_column_is_keyed_as_made_with_the_old_grasp_input():
     command = dict(task="packing", cost="sp", perception="full", split="test1", iterations=5)
     command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
     narrow = EpisodeConfig(**command, segmenter_weights="dgcnn", sp_weights="narrow").results_config(0)
+    narrow = _with_committed_completer(narrow)
     assert narrow.pop("sp_grasp_input") == SP_GRASP_INPUT
     assert config_key(narrow) == config_key(committed)
     assert config_key({**narrow, "sp_grasp_input": SP_GRASP_INPUT}) != config_key(committed)
     default_sp = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
+    default_sp = _with_committed_completer(default_sp)
     default_sp.pop("sp_grasp_input")
     assert config_key(default_sp) != config_key(committed)
