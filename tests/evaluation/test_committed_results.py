@@ -17,7 +17,7 @@ COMMITTED_COMPLETER = "cebec46bef63"
 EPISODES = {
     "packing_test1_gq_full.jsonl": 100,  # eleventh
     "packing_test1_cu_full.jsonl": 100,  # twelfth
-    "packing_test1_sp_full_narrow.jsonl": 100,  # thirteenth
+    "packing_test1_sp_full_narrow.jsonl": 100,  # twenty-fourth (rerun with the current SP grasp input)
     "packing_test1_none_full.jsonl": 100,  # thirteenth
     "packing_test1_step_full.jsonl": 100,  # thirteenth (CPU rerun)
     "packing_test1_mc-gq_full.jsonl": 100,  # fourteenth (CPU rerun)
@@ -78,23 +78,22 @@ def test_committed_step_column_is_keyed_by_its_command_and_never_resumed_by_the_
     assert config_key(EpisodeConfig(**command).results_config(0)) != config_key(episodes[0]["config"])
 
 
-def test_committed_sp_column_is_keyed_as_made_with_the_old_grasp_input():
-    """The SP column (narrow SP set, keyed by the SP networks' digests as well) was made before the planner's
-    SP grasp input became the training data's (twenty-third session): its command keys it exactly but for
-    the input's version, so a current run starts a new column instead of reporting the old one as its own."""
+def test_committed_sp_column_is_keyed_by_its_command_with_the_current_grasp_input():
+    """The SP column (narrow SP set, keyed by the SP networks' digests as well) was rerun in the twenty-fourth
+    session with the planner's current SP grasp input (the training data's, since the twenty-third session):
+    its command, with the previous completer, keys it exactly; keyed without the input's version (as the
+    twenty-third session's column of the old input was) or with the default SP set, it differs."""
     from gpp.evaluation.episodes import SP_GRASP_INPUT, EpisodeConfig
 
     episodes, _ = complete_records(read_records(RESULTS / "packing_test1_sp_full_narrow.jsonl")[0])
     committed = episodes[0]["config"]
-    assert "sp_grasp_input" not in committed
+    assert committed["sp_grasp_input"] == SP_GRASP_INPUT
     command = dict(task="packing", cost="sp", perception="full", split="test1", iterations=5)
     command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
     narrow = EpisodeConfig(**command, segmenter_weights="dgcnn", sp_weights="narrow").results_config(0)
     narrow = _with_committed_completer(narrow)
-    assert narrow.pop("sp_grasp_input") == SP_GRASP_INPUT
     assert config_key(narrow) == config_key(committed)
-    assert config_key({**narrow, "sp_grasp_input": SP_GRASP_INPUT}) != config_key(committed)
+    old_input = {k: v for k, v in narrow.items() if k != "sp_grasp_input"}
+    assert config_key(old_input) != config_key(committed)
     default_sp = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
-    default_sp = _with_committed_completer(default_sp)
-    default_sp.pop("sp_grasp_input")
-    assert config_key(default_sp) != config_key(committed)
+    assert config_key(_with_committed_completer(default_sp)) != config_key(committed)
