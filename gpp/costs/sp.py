@@ -16,7 +16,7 @@ import jax.numpy as jnp
 
 from gpp.costs.inputs import ObjectCloud
 from gpp.errors import GppError
-from gpp.geometry.antipodal import closing_region_rows, hand_columns
+from gpp.geometry.antipodal import closing_region_input
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
 
 Predictor = Callable[[Any, jnp.ndarray], jnp.ndarray]
@@ -64,14 +64,12 @@ def grasp_input_and_count(
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """grasp_input and the () int32 number of cloud points inside the closing region. certainty: (N,)
     per-point completion certainty; given, the input gains it as a 4th column, (128, 4)."""
-    cols = hand_columns(world_from_hand, cloud.points)
-    rows, count = closing_region_rows(cols, cloud.mask, gripper.closing_half_extents, GRASP_INPUT_POINTS)
-    picked = jnp.stack(
-        hand_columns(world_from_hand, jnp.take(cloud.points, rows, axis=0, mode="clip")), axis=-1
+    picked, count, rows = closing_region_input(
+        world_from_hand, cloud.points, cloud.mask, gripper.closing_half_extents, GRASP_INPUT_POINTS
     )
     if certainty is not None:
-        picked = jnp.concatenate([picked, jnp.take(certainty, rows, mode="clip")[:, None]], axis=-1)
-    return jnp.where(count > 0, picked, 0.0), count
+        picked = jnp.concatenate([picked, jnp.where(count > 0, certainty[rows], 0.0)[:, None]], axis=-1)
+    return picked, count
 
 
 def place_input(

@@ -105,8 +105,8 @@ def closing_region_rows(
     max-pool network run on the first count rows alone); count > num_points: an even subset, the inside
     point of rank floor(k * count / num_points) for row k. count == 0: row 0 (callers zero the input).
     The SP data (`gpp.perception.success.grasp_encoding`) and the planner's SP cost
-    (`gpp.costs.sp.grasp_input_and_count`) both take their rows from here, so that a network scores at
-    planning time the same points it was trained on.
+    (`gpp.costs.sp.grasp_input_and_count`) both take their rows from here, through `closing_region_input`,
+    so that a network scores at planning time the same points it was trained on.
     """
     inside = mask & columns_in_region(cols, half_extents)
     count = jnp.sum(inside.astype(jnp.int32))
@@ -115,6 +115,23 @@ def closing_region_rows(
     size = jnp.maximum(count, 1)
     rank = jnp.where(count > num_points, (k * size) // num_points, k % size)
     return order[rank].astype(jnp.int32), count
+
+
+def closing_region_input(
+    world_from_hand: jnp.ndarray,
+    points: jnp.ndarray,
+    mask: jnp.ndarray,
+    half_extents: tuple[float, float, float],
+    num_points: int,
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """A grasp's fixed-size input: (num_points, 3) hand-frame points of `closing_region_rows` (zeros when
+    the region is empty), the () int32 inside count, and the (num_points,) cloud rows (to gather per-point
+    values beside them). The one encoding of the SP data (`gpp.perception.success.grasp_encoding`) and of
+    the planner's SP cost (`gpp.costs.sp.grasp_input_and_count`)."""
+    cols = hand_columns(world_from_hand, points)
+    rows, count = closing_region_rows(cols, mask, half_extents, num_points)
+    hand = jnp.stack([c[rows] for c in cols], axis=-1)
+    return jnp.where(count > 0, hand, 0.0), count, rows
 
 
 def cone_pairs(left, right, left_ok, right_ok, cos_theta: float):

@@ -20,7 +20,7 @@ import numpy as np
 from flax import nnx, serialization, struct
 
 from gpp.errors import GppError, unknown_name
-from gpp.geometry.antipodal import closing_region_rows, hand_columns
+from gpp.geometry.antipodal import closing_region_input
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
 from gpp.perception.checkpoint import (
     WEIGHTS_DIR,
@@ -194,10 +194,7 @@ def grasp_encoding_rows(
     points: jax.Array, mask: jax.Array, world_from_hand: jax.Array, *, gripper: GripperConfig, num_points: int
 ) -> tuple[jax.Array, jax.Array, jax.Array]:
     """grasp_encoding and the (num_points,) cloud rows it holds (to gather per-point values beside it)."""
-    cols = hand_columns(world_from_hand, points)
-    rows, count = closing_region_rows(cols, mask, gripper.closing_half_extents, num_points)
-    hand = jnp.stack([c[rows] for c in cols], axis=-1)
-    return jnp.where(count > 0, hand, 0.0), count, rows
+    return closing_region_input(world_from_hand, points, mask, gripper.closing_half_extents, num_points)
 
 
 def place_encoding(points: jax.Array, mask: jax.Array, placed_from_cloud: jax.Array) -> jax.Array:
