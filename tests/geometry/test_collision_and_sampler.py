@@ -2,6 +2,7 @@
 
 import jax
 import numpy as np
+import pytest
 
 from gpp.geometry.antipodal import DEFAULT_ANTIPODAL
 from gpp.geometry.cloud import voxel_downsample
@@ -209,21 +210,33 @@ def test_sampler_on_a_cup_as_wide_as_the_opening():
         assert not np_hand_collides(voxels, pose, gripper)
 
 
-def test_antipodal_pairs_match_the_direct_test_on_noisy_clouds_with_duplicates():
+@pytest.mark.parametrize(
+    "cos_theta, scale",
+    [
+        (np.cos(np.radians(25.0)), 1.0),
+        (DEFAULT_ANTIPODAL.cos_theta, 1.0),
+        (0.0, 1.0),
+        (-0.3, 1.0),
+        (0.5, 1000.0),
+    ],
+)
+def test_antipodal_pairs_match_the_direct_test_on_noisy_clouds_with_duplicates(cos_theta, scale):
+    """The matrix-product pre-filter keeps every pair of the direct N x N test: the same pairs in the same
+    order, for cones wide and narrow, none (cos 0), obtuse (cos < 0) and a cloud in millimetres."""
     rng = np.random.default_rng(4)
     points = rng.normal(0.0, 0.03, (160, 3))
     points[150:] = points[:10]  # duplicated points: zero-length lines are never pairs
     normals = points / np.linalg.norm(points, axis=1, keepdims=True) + rng.normal(0.0, 0.2, (160, 3))
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    cos_theta = np.cos(np.radians(25.0))
-    got = antipodal_pairs(points, normals, cos_theta, 0.085, chunk=64)
+    points, max_width = points * scale, 0.085 * scale
+    got = antipodal_pairs(points, normals, cos_theta, max_width, chunk=64)
     line = points[:, None, :] - points[None, :, :]
     length = np.linalg.norm(line, axis=-1)
     safe = np.where(length > 0, length, 1.0)
     cos_i = np.einsum("ijk,ik->ij", line, normals) / safe
     cos_j = -np.einsum("ijk,jk->ij", line, normals) / safe
-    want = np.argwhere((length > 0) & (length < 0.085) & (cos_i >= cos_theta) & (cos_j >= cos_theta))
-    assert len(want) > 50
+    want = np.argwhere((length > 0) & (length < max_width) & (cos_i >= cos_theta) & (cos_j >= cos_theta))
+    assert len(want) > 20
     assert np.array_equal(got, want)
 
 
