@@ -116,8 +116,8 @@ def antipodal_pairs(
     Ours, for speed (the very same pairs, tested against the direct N x N test): a conservative pre-filter
     from three matrix products per chunk (p_i . n_i - p_j . n_i, p_j . n_j - p_i . n_j and the squared
     distance, each compared with a margin far above their rounding error), then the direct test, with the
-    direct test's own float64 expressions, on the few pairs that pass it (1-5 % at the default cone). 3.4x
-    on the benchmark objects on the 2-core CPU (0.078 -> 0.023 s for 1,024 points).
+    direct test's own float64 expressions, on the few pairs that pass it (1-5 % at the default cone). 3.7x
+    on the benchmark objects on the idle 2-core CPU (0.080 -> 0.022 s for 1,024 points; docs/planning.md).
     """
     points = np.asarray(points, np.float64)
     normals = np.asarray(normals, np.float64)
