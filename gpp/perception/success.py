@@ -187,14 +187,7 @@ def grasp_encoding(
     (repeated cyclically, which a max-pool encoder ignores), an even subset otherwise; the planner's SP cost
     reads the same rows. Zeros when the closing region is empty. count: () int32 number of inside points.
     """
-    return grasp_encoding_rows(points, mask, world_from_hand, gripper=gripper, num_points=num_points)[:2]
-
-
-def grasp_encoding_rows(
-    points: jax.Array, mask: jax.Array, world_from_hand: jax.Array, *, gripper: GripperConfig, num_points: int
-) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """grasp_encoding and the (num_points,) cloud rows it holds (to gather per-point values beside it)."""
-    return closing_region_input(world_from_hand, points, mask, gripper.closing_half_extents, num_points)
+    return closing_region_input(world_from_hand, points, mask, gripper.closing_half_extents, num_points)[:2]
 
 
 def place_encoding(points: jax.Array, mask: jax.Array, placed_from_cloud: jax.Array) -> jax.Array:
