@@ -13,7 +13,7 @@ import dataclasses
 from pathlib import Path
 
 import gpp  # noqa: F401  (process flags before jax)
-from gpp.perception.success_recipes import get_recipe, run_sp_recipe
+from gpp.perception.success_recipes import SPRecipe, get_recipe, run_sp_recipe
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,6 +28,10 @@ class Args:
     data_budget_s: float | None = None  # stop starting data shards after this long
     train_seconds: float | None = None  # time budget of each network's training
     shards: tuple[int, int, int, int] | None = None  # override shards of train, val, test1, test2
+    # override the samples drawn per perceived object (recipe: 32 grasps, 4 places); more grasps per scene
+    # is the cheap way to more grasp samples (the scene's settling and perception dominate a shard's time)
+    grasps_per_object: int | None = None
+    places_per_object: int | None = None
     grasp_steps: int | None = None
     place_steps: int | None = None
     # what the grasp network predicts: judge (the simulator's grasp judge) or antipodal (the paper's G_i)
@@ -37,7 +41,8 @@ class Args:
     certainty_input: bool = False
 
 
-def main(args: Args) -> int:
+def recipe_from_args(args: Args) -> SPRecipe:
+    """The recipe named by args with its command-line overrides."""
     overrides = {
         k: v
         for k, v in (
@@ -46,6 +51,8 @@ def main(args: Args) -> int:
             ("segmenter", args.segmenter),
             ("data_budget_s", args.data_budget_s),
             ("shards", args.shards),
+            ("grasps_per_object", args.grasps_per_object),
+            ("places_per_object", args.places_per_object),
             ("grasp_label", args.grasp_label),
             ("certainty_input", args.certainty_input or None),
         )
@@ -60,6 +67,11 @@ def main(args: Args) -> int:
         recipe = dataclasses.replace(
             recipe, place_train=dataclasses.replace(recipe.place_train, steps=args.place_steps)
         )
+    return recipe
+
+
+def main(args: Args) -> int:
+    recipe = recipe_from_args(args)
     report = run_sp_recipe(
         recipe,
         args.data_dir,
