@@ -39,6 +39,8 @@ class Args:
     networks: tuple[str, ...] = ("grasp", "place")  # the networks to train (e.g. only grasp)
     # ours: the networks also read each input point's completion certainty (data generated since it is stored)
     certainty_input: bool = False
+    # ours: augment training with the mirror x -> -x beside the turn (grasps) or yaw (places)
+    mirror_augment: bool = False
 
 
 def recipe_from_args(args: Args) -> SPRecipe:
@@ -55,6 +57,7 @@ def recipe_from_args(args: Args) -> SPRecipe:
             ("places_per_object", args.places_per_object),
             ("grasp_label", args.grasp_label),
             ("certainty_input", args.certainty_input or None),
+            ("mirror_augment", args.mirror_augment or None),
         )
         if v is not None
     }

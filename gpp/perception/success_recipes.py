@@ -55,6 +55,8 @@ class SPRecipe:
     grasp_label: str = "judge"
     # both networks also read each input point's completion certainty (`SuccessConfig.certainty_input`, ours)
     certainty_input: bool = False
+    # ours: augment training with the mirror x -> -x too (success_training.train_success's `mirror`)
+    mirror_augment: bool = False
 
     def data_config(self, split: str) -> SPDataConfig:
         """The SPDataConfig of one of SPLITS (val: the train objects in other scenes)."""
@@ -198,6 +200,7 @@ def run_sp_recipe(
             labels,
             progress=f"SP {kind}",
             validation=val if recipe.early_stopping else None,
+            mirror=recipe.mirror_augment,
         )
         params = calibrate(params, *val)
         metadata = {
@@ -211,6 +214,7 @@ def run_sp_recipe(
             "selected_step": info.get("selected_step"),
             "validation_bce": info.get("validation"),
             "train_seconds": info["seconds"],
+            "mirror_augment": recipe.mirror_augment,
             "final_loss": info["loss"][-1] if info["loss"] else None,
             "data": {s: dataclasses.asdict(recipe.data_config(s)) for s in SPLITS},
         }

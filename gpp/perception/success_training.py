@@ -51,6 +51,32 @@ def _augment_place(points: jax.Array, key: jax.Array) -> jax.Array:
     return points.at[:, :3].set(points[:, :3] @ rotation.T)  # the certainty column (if any) stays
 
 
+def _mirror_grasp(points: jax.Array, key: jax.Array) -> jax.Array:
+    """`_augment_grasp` and, with probability 1/2, the mirror x -> -x through the fingers' mid-plane (ours):
+    the hand, its closing region and the antipodal and collision tests are symmetric under it, so the
+    mirrored object in the mirrored grasp has the same outcome. With the half turn that is the four-element
+    group {1, turn, mirror x, mirror y}."""
+    turn_key, mirror_key = jax.random.split(key)
+    mirror = jnp.where(jax.random.bernoulli(mirror_key), -1.0, 1.0)
+    return _augment_grasp(points, turn_key).at[:, 0].multiply(mirror)
+
+
+def _mirror_place(points: jax.Array, key: jax.Array) -> jax.Array:
+    """`_augment_place` and, with probability 1/2, the mirror x -> -x through the vertical plane (ours):
+    resting stability is mirror-symmetric."""
+    yaw_key, mirror_key = jax.random.split(key)
+    mirror = jnp.where(jax.random.bernoulli(mirror_key), -1.0, 1.0)
+    return _augment_place(points, yaw_key).at[:, 0].multiply(mirror)
+
+
+_AUGMENT = {
+    ("grasp", False): _augment_grasp,
+    ("grasp", True): _mirror_grasp,
+    ("place", False): _augment_place,
+    ("place", True): _mirror_place,
+}
+
+
 def train_success(
     model_config: SuccessConfig,
     config: TrainConfig,
@@ -60,6 +86,7 @@ def train_success(
     progress: str | None = "SP",
     validation: tuple[np.ndarray, np.ndarray] | None = None,
     validate_every: int = 5,
+    mirror: bool = False,
 ) -> tuple[SuccessParams, dict]:
     """Train an SP network on inputs (S, N, F) (success.network_inputs: the grasp_encoding / place_encoding
     points, F = 3, with the certainty column when the config asks, F = 4) and labels (S,)
@@ -68,7 +95,10 @@ def train_success(
     validation (inputs, labels): held-out samples whose BCE (raw logits, before temperature scaling) is
     measured every validate_every calls; the parameters with the lowest one are returned (early stopping by
     model selection: on the skewed SP labels the grasp network overfits long before the schedule ends), and
-    the info gains "validation" [(step, bce), ...] and "selected_step"."""
+    the info gains "validation" [(step, bce), ...] and "selected_step".
+
+    mirror (ours): also augment with the mirror x -> -x (`_mirror_grasp`, `_mirror_place`), beside the
+    label-keeping turn (grasps) or yaw (places) that is always applied."""
     inputs = np.asarray(inputs, np.float32)
     labels = np.asarray(labels, np.float32)
     features = input_features(model_config)
@@ -81,7 +111,7 @@ def train_success(
         raise GppError(f"need one label per input and at least one sample, got {len(inputs)}/{len(labels)}")
     params = init or init_success(model_config, config.seed)
     graphdef = params.graphdef
-    augment_one = _augment_grasp if model_config.kind == "grasp" else _augment_place
+    augment_one = _AUGMENT[(model_config.kind, bool(mirror))]
 
     def loss_fn(state, batch_inputs, batch_labels):
         p = SuccessParams(state=state, graphdef=graphdef, config=model_config)

@@ -25,13 +25,18 @@ def test_sp_train_overrides_reach_the_recipe():
 
     script = load_train_script("sp_train")
     args = script.Args(
-        recipe="tiny", shards=(5, 2, 1, 1), grasps_per_object=96, places_per_object=6, grasp_steps=30
+        recipe="tiny",
+        shards=(5, 2, 1, 1),
+        grasps_per_object=96,
+        places_per_object=6,
+        grasp_steps=30,
+        mirror_augment=True,
     )
     recipe = script.recipe_from_args(args)
     assert recipe.shards == (5, 2, 1, 1)
     train = recipe.data_config("train")
     assert (train.grasps_per_object, train.places_per_object, train.num_shards) == (96, 6, 5)
     assert recipe.data_config("val").grasps_per_object == 96
-    assert recipe.grasp_train.steps == 30
+    assert recipe.grasp_train.steps == 30 and recipe.mirror_augment
     default = script.recipe_from_args(script.Args(recipe="tiny"))
     assert default == get_sp_recipe("tiny")

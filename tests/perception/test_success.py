@@ -442,3 +442,40 @@ def test_a_network_with_the_certainty_column_learns_from_it(tmp_path):
     assert document["config"].pop("certainty_input") is False
     (plain / "config.json").write_text(json.dumps(document))
     assert weights_digest(plain) == before
+
+
+def test_the_mirror_augmentation_reaches_all_four_symmetries_and_keeps_extra_columns():
+    from gpp.perception.success_training import _AUGMENT, _mirror_grasp, _mirror_place
+
+    rng = np.random.default_rng(3)
+    points = jnp.asarray(rng.normal(0, 0.02, (128, 4)).astype(np.float32))
+    seen = set()
+    for i in range(64):
+        out = np.asarray(_mirror_grasp(points, jax.random.key(i)))
+        np.testing.assert_array_equal(out[:, 2:], np.asarray(points[:, 2:]))  # z and certainty kept
+        signs = np.sign(out[:, :2] / np.asarray(points[:, :2]))
+        assert np.all(signs == signs[0])  # one sign pattern for the whole cloud
+        seen.add(tuple(signs[0].astype(int)))
+    assert seen == {(1, 1), (-1, -1), (-1, 1), (1, -1)}
+    # the place mirror: a yaw, then maybe x -> -x; heights and certainty kept, radii kept
+    mirrored = set()
+    for i in range(32):
+        out = np.asarray(_mirror_place(points, jax.random.key(i)))
+        np.testing.assert_allclose(out[:, 2:], np.asarray(points[:, 2:]), atol=1e-7)
+        np.testing.assert_allclose(
+            np.linalg.norm(out[:, :2], axis=1), np.linalg.norm(np.asarray(points[:, :2]), axis=1), atol=1e-6
+        )
+        # a mirror flips the orientation of the x-y plane: the sign of the cross product of two rows
+        a, b = np.asarray(points[:2, :2])
+        c, d = out[:2, :2]
+        mirrored.add(bool(np.sign(a[0] * b[1] - a[1] * b[0]) != np.sign(c[0] * d[1] - c[1] * d[0])))
+    assert mirrored == {True, False}
+    assert set(_AUGMENT) == {("grasp", False), ("grasp", True), ("place", False), ("place", True)}
+    labels = rng.random(32) < 0.5
+    config = SuccessConfig.for_kind("grasp", **SMALL)
+    from gpp.perception.training import TrainConfig
+
+    train = TrainConfig(steps=4, batch_size=8, steps_per_call=2, learning_rate=1e-3, warmup_steps=1)
+    inputs = rng.normal(0, 0.02, (32, 128, 3)).astype(np.float32)
+    _, info = train_success(config, train, inputs, labels, progress=None, mirror=True)
+    assert info["steps"] == 4
