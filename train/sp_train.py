@@ -18,7 +18,7 @@ from gpp.perception.success_recipes import SPRecipe, get_recipe, run_sp_recipe
 
 @dataclasses.dataclass(frozen=True)
 class Args:
-    recipe: str = "tiny"  # tiny (CPU test) or full (GPU)
+    recipe: str = "tiny"  # tiny (CPU test), full (GPU), narrow, cpu or finetune (the shipped set, CPU)
     data_dir: Path = Path("data/sp")  # shards of train/val/test1/test2; an interrupted run resumes here
     out: Path = Path("runs/sp")  # OUT/weights/sp_{grasp,place}/default and OUT/eval
     workers: int = 1  # data generation processes
@@ -41,6 +41,8 @@ class Args:
     certainty_input: bool = False
     # ours: augment training with the mirror x -> -x beside the turn (grasps) or yaw (places)
     mirror_augment: bool = False
+    # ours: fine-tune these networks instead of a random start (a shipped SP weight set or a folder)
+    init_weights: str | None = None
 
 
 def recipe_from_args(args: Args) -> SPRecipe:
@@ -58,6 +60,7 @@ def recipe_from_args(args: Args) -> SPRecipe:
             ("grasp_label", args.grasp_label),
             ("certainty_input", args.certainty_input or None),
             ("mirror_augment", args.mirror_augment or None),
+            ("init_weights", args.init_weights),
         )
         if v is not None
     }

@@ -12,13 +12,16 @@ import time
 from pathlib import Path
 
 from gpp.errors import GppError, unknown_name
+from gpp.perception.checkpoint import weights_digest
 from gpp.perception.success import (
     KINDS,
     SuccessConfig,
     check_kinds,
     label_key,
+    load_success,
     network_inputs,
     save_success,
+    sp_weight_paths,
 )
 from gpp.perception.success_data import SPDataConfig, generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
@@ -57,6 +60,10 @@ class SPRecipe:
     certainty_input: bool = False
     # ours: augment training with the mirror x -> -x too (success_training.train_success's `mirror`)
     mirror_augment: bool = False
+    # ours: fine-tune trained networks instead of starting at random: a shipped set of SP_WEIGHT_SETS or a
+    # folder (success.sp_weight_paths); their architecture replaces the recipe's, and the starting weights
+    # are validated too, so they are kept when no step improves on them ("" = random start)
+    init_weights: str = ""
 
     def data_config(self, split: str) -> SPDataConfig:
         """The SPDataConfig of one of SPLITS (val: the train objects in other scenes)."""
@@ -118,6 +125,22 @@ def _narrow() -> SPRecipe:
     )
 
 
+def _finetune() -> SPRecipe:
+    """Fine-tune the shipped reference-width set on new SP data (the data recipe of `full`): what a CPU can
+    do when the perception weights change and no GPU is at hand (about 15 minutes on 2 cores). Small
+    learning rate, short schedules, validation every 250 steps (from step 0)."""
+    return SPRecipe(
+        name="finetune",
+        init_weights="default",
+        grasp_train=TrainConfig(
+            steps=1500, batch_size=128, steps_per_call=50, learning_rate=1e-4, warmup_steps=50
+        ),
+        place_train=TrainConfig(
+            steps=750, batch_size=32, steps_per_call=50, learning_rate=1e-4, warmup_steps=50
+        ),
+    )
+
+
 def _cpu() -> SPRecipe:
     """The fallback when no GPU call is possible: fewer scenes and narrower networks, one CPU process."""
     narrow = {"encoder_widths1": (64, 128), "encoder_widths2": (256, 256), "head_widths": (256, 256)}
@@ -136,7 +159,7 @@ def _cpu() -> SPRecipe:
     )
 
 
-RECIPES = {"tiny": _tiny, "full": _full, "narrow": _narrow, "cpu": _cpu}
+RECIPES = {"tiny": _tiny, "full": _full, "narrow": _narrow, "cpu": _cpu, "finetune": _finetune}
 
 
 def get_recipe(name: str, **overrides) -> SPRecipe:
@@ -181,6 +204,19 @@ def run_sp_recipe(
     ):
         if kind not in networks:
             continue
+        init, init_record = None, None
+        if recipe.init_weights:
+            init_path = sp_weight_paths(recipe.task, recipe.init_weights)[kind]
+            init = load_success(init_path, kind)
+            init_record = {
+                "weights": recipe.init_weights,
+                "path": str(init_path),
+                "digest": weights_digest(init_path),
+                "temperature": init.config.temperature,
+            }
+            model_config = dataclasses.replace(
+                init.config, label=model_config.label, certainty_input=model_config.certainty_input
+            )
         key = label_key(model_config)
         inputs = network_inputs(datasets["train"], model_config)
         labels = datasets["train"][key]
@@ -199,6 +235,7 @@ def run_sp_recipe(
             inputs,
             labels,
             progress=f"SP {kind}",
+            init=init,
             validation=val if recipe.early_stopping else None,
             mirror=recipe.mirror_augment,
         )
@@ -215,6 +252,7 @@ def run_sp_recipe(
             "validation_bce": info.get("validation"),
             "train_seconds": info["seconds"],
             "mirror_augment": recipe.mirror_augment,
+            "init_weights": init_record,
             "final_loss": info["loss"][-1] if info["loss"] else None,
             "data": {s: dataclasses.asdict(recipe.data_config(s)) for s in SPLITS},
         }

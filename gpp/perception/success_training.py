@@ -95,7 +95,8 @@ def train_success(
     validation (inputs, labels): held-out samples whose BCE (raw logits, before temperature scaling) is
     measured every validate_every calls; the parameters with the lowest one are returned (early stopping by
     model selection: on the skewed SP labels the grasp network overfits long before the schedule ends), and
-    the info gains "validation" [(step, bce), ...] and "selected_step".
+    the info gains "validation" [(step, bce), ...] and "selected_step". With `init` (fine-tuning trained
+    weights) the starting parameters are validated too, so they are kept if no step improves on them.
 
     mirror (ours): also augment with the mirror x -> -x (`_mirror_grasp`, `_mirror_place`), beside the
     label-keeping turn (grasps) or yaw (places) that is always applied."""
@@ -109,6 +110,15 @@ def train_success(
         )
     if len(labels) != len(inputs) or len(inputs) == 0:
         raise GppError(f"need one label per input and at least one sample, got {len(inputs)}/{len(labels)}")
+    if init is not None:
+        fields = ("kind", "num_points", "encoder_widths1", "encoder_widths2", "head_widths", "input_unit")
+        fields += ("certainty_input",)
+        differ = [f for f in fields if getattr(init.config, f) != getattr(model_config, f)]
+        if differ:
+            raise GppError(
+                f"the SP {model_config.kind} network to fine-tune differs from the config in {differ}: "
+                + ", ".join(f"{f} {getattr(init.config, f)} vs {getattr(model_config, f)}" for f in differ)
+            )
     params = init or init_success(model_config, config.seed)
     graphdef = params.graphdef
     augment_one = _AUGMENT[(model_config.kind, bool(mirror))]
@@ -142,7 +152,18 @@ def train_success(
             return checks[-1][1]
 
     start = time.perf_counter()
-    ts, history = _fit(ts, loss_fn, tx, (inputs, labels), augment, config, progress, validate, validate_every)
+    ts, history = _fit(
+        ts,
+        loss_fn,
+        tx,
+        (inputs, labels),
+        augment,
+        config,
+        progress,
+        validate,
+        validate_every,
+        validate_initial=init is not None,
+    )
     info = {"loss": history, "seconds": time.perf_counter() - start, "steps": int(ts.step)}
     if validate is not None:
         info["validation"] = checks

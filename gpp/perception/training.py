@@ -144,6 +144,7 @@ def _fit(
     validate: Callable | None = None,
     validate_every: int = 10,
     unroll: bool = False,
+    validate_initial: bool = False,
 ) -> tuple[TrainState, list[float]]:
     """Run config.steps optimiser steps of loss_fn(state, *batch) over the device arrays (leading axis =
     sample), config.steps_per_call at a time (fewer when config.max_seconds runs out first). Returns the
@@ -151,7 +152,8 @@ def _fit(
 
     With validate (TrainState -> float, lower is better), it is called every validate_every calls and after
     the last, and the state with the lowest value is returned instead of the final one (early stopping by
-    model selection; the schedule still runs to the end).
+    model selection; the schedule still runs to the end). validate_initial: the starting state is a
+    candidate too (fine-tuning from trained weights: if no step improves on it, it is kept).
 
     unroll: unroll each call's steps instead of looping over them (`lax.scan(unroll=...)`), for networks with
     convolutions on the CPU, where XLA runs a convolution inside a loop 30-40x slower (`conv_unroll`)."""
@@ -196,6 +198,8 @@ def _fit(
         if best is None or value < best[0]:
             best = (value, ts)
 
+    if validate is not None and validate_initial:
+        check(train_state)
     with Progress(*columns, disable=progress is None) as bar:
         task = bar.add_task(progress or "", total=config.steps, loss=float("nan"))
         start = time.perf_counter()

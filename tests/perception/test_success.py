@@ -479,3 +479,45 @@ def test_the_mirror_augmentation_reaches_all_four_symmetries_and_keeps_extra_col
     inputs = rng.normal(0, 0.02, (32, 128, 3)).astype(np.float32)
     _, info = train_success(config, train, inputs, labels, progress=None, mirror=True)
     assert info["steps"] == 4
+
+
+def test_fine_tuning_starts_from_the_given_weights_and_keeps_them_when_no_step_helps(tmp_path):
+    from gpp.perception.checkpoint import weights_digest
+    from gpp.perception.success import read_success_config
+    from gpp.perception.success_recipes import SPLITS, get_recipe, run_sp_recipe
+    from gpp.perception.training import TrainConfig
+
+    rng = np.random.default_rng(9)
+    config = SuccessConfig.for_kind("grasp", **SMALL)
+    inputs = rng.normal(0, 0.02, (48, 128, 3)).astype(np.float32)
+    labels = rng.random(48) < 0.4
+    train = TrainConfig(steps=40, batch_size=8, steps_per_call=10, learning_rate=3e-3, warmup_steps=1)
+    trained, _ = train_success(config, train, inputs, labels, progress=None)
+    # a zero learning rate changes nothing, so the starting weights are the selected ones (step 0)
+    frozen = dataclasses.replace(train, learning_rate=0.0)
+    kept, info = train_success(
+        config, frozen, inputs, labels, init=trained, progress=None, validation=(inputs[:16], labels[:16])
+    )
+    assert info["selected_step"] == 0 and info["validation"][0][0] == 0
+    for a, b in zip(
+        jax.tree.leaves(nnx.to_pure_dict(kept.state)),
+        jax.tree.leaves(nnx.to_pure_dict(trained.state)),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    wider = SuccessConfig.for_kind("grasp", **{**SMALL, "head_widths": (64,)})
+    with pytest.raises(GppError, match="head_widths"):
+        train_success(wider, frozen, inputs, labels, init=trained, progress=None)
+    # the recipe: a folder of weights (train/sp_train.py's OUT/weights) as the start, recorded in the metadata
+    recipe = get_recipe("tiny")
+    for split in SPLITS:
+        _fake_sp_split(tmp_path / "data" / split, recipe.data_config(split), rng)
+    run_sp_recipe(recipe, tmp_path / "data", tmp_path / "first", progress=False, networks=("grasp",))
+    start = tmp_path / "first" / "weights"
+    tuned = dataclasses.replace(recipe, init_weights=str(start))
+    run_sp_recipe(tuned, tmp_path / "data", tmp_path / "second", progress=False, networks=("grasp",))
+    _, metadata = read_success_config(tmp_path / "second" / "weights" / "sp_grasp" / "default")
+    record = metadata["init_weights"]
+    assert record["weights"] == str(start)
+    assert record["digest"] == weights_digest(start / "sp_grasp" / "default")
+    assert metadata["validation_bce"][0][0] == 0  # the starting weights were validated
