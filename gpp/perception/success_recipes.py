@@ -15,6 +15,7 @@ from gpp.errors import GppError, unknown_name
 from gpp.perception.checkpoint import weights_digest
 from gpp.perception.success import (
     KINDS,
+    SP_WEIGHT_SETS,
     SuccessConfig,
     check_kinds,
     label_key,
@@ -210,7 +211,8 @@ def run_sp_recipe(
             init = load_success(init_path, kind)
             init_record = {
                 "weights": recipe.init_weights,
-                "path": str(init_path),
+                # a shipped set is named (its absolute path is this machine's); a folder is kept as given
+                "path": None if recipe.init_weights in SP_WEIGHT_SETS else str(init_path),
                 "digest": weights_digest(init_path),
                 "temperature": init.config.temperature,
             }
