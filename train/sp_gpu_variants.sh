@@ -4,7 +4,10 @@
 # The data are the ones `eval/gpu_session.sh` (STAGES=sp) writes to /tmp/spdata on the device machine; a call
 # on the same warm machine finds them there and resumes them for SP_DATA_S seconds (0: use them as they are).
 # SP_DATA_ARGS must be the data arguments of the call that made them (a directory made with another config is
-# refused). Each variant "recipe[:mirror]" (SP_VARIANTS, default "full full:mirror") trains both networks for
+# refused). The datasets interleave by their fraction done, so with one-shard test sets ("--shards N V 1 1": the
+# tests are scored on the CPU on one's own test data afterwards) their shard comes only once half the train
+# shards exist; before that the training stops with "has no shards yet" (resume with more SP_DATA_S).
+# Each variant "recipe[:mirror]" (SP_VARIANTS, default "full narrow") trains both networks for
 # SP_TRAIN_S seconds each and lands under /tmp/spv/<recipe>[_mirror]/weights on the machine. Back under $OUT:
 # the reference-width params (over 15 MB a file is split: rejoin with `cat params.part.* > params.msgpack`) as
 # <variant>_<grasp|place>.msgpack, and sp_variants.tar.gz with every config.json, the narrow networks' params,
@@ -24,7 +27,7 @@ fi
 read -r -a data_args <<< "${SP_DATA_ARGS:-}"
 budget=${SP_DATA_S:-0}
 mkdir -p /tmp/spv "$OUT"
-for variant in ${SP_VARIANTS:-full full:mirror}; do
+for variant in ${SP_VARIANTS:-full narrow}; do
   recipe=${variant%%:*}
   name=$recipe extra=()
   if [[ $variant == *:mirror ]]; then name=${recipe}_mirror extra=(--mirror-augment); fi

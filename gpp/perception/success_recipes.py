@@ -128,7 +128,8 @@ def _narrow() -> SPRecipe:
 
 def _finetune() -> SPRecipe:
     """Fine-tune the shipped reference-width set on new SP data (the data recipe of `full`): what a CPU can
-    do when the perception weights change and no GPU is at hand (about 15 minutes on 2 cores). Small
+    do when the perception weights change and no GPU is at hand (31 minutes on 2 cores for both networks on
+    8,304 grasps and 3,344 places, twenty-sixth session). Small
     learning rate, short schedules, validation every 250 steps (from step 0)."""
     return SPRecipe(
         name="finetune",
