@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # SP networks in several variants trained on one SP dataset, in one device call (at most 10 minutes).
 #
-# The data are the ones `eval/gpu_session.sh` (STAGES=sp) writes to /tmp/spdata on the device machine; a call
-# on the same warm machine finds them there and resumes them for SP_DATA_S seconds (0: use them as they are).
+# The data live in /tmp/spdata on the device machine: the first variant generates (or resumes) them for SP_DATA_S
+# seconds on every core (0: use them as they are), and a later call on the same warm machine finds them there
+# (as it finds those of `eval/gpu_session.sh` STAGES=sp).
 # SP_DATA_ARGS must be the data arguments of the call that made them (a directory made with another config is
 # refused). The datasets interleave by their fraction done, so with one-shard test sets ("--shards N V 1 1": the
 # tests are scored on the CPU on one's own test data afterwards) their shard comes only once half the train
@@ -11,8 +12,8 @@
 # SP_TRAIN_S seconds each and lands under /tmp/spv/<recipe>[_mirror]/weights on the machine. Back under $OUT:
 # the reference-width params (over 15 MB a file is split: rejoin with `cat params.part.* > params.msgpack`) as
 # <variant>_<grasp|place>.msgpack, and sp_variants.tar.gz with every config.json, the narrow networks' params,
-# the evaluation reports and the logs. Example, after the data call:
-#   SP_DATA_S=150 SP_TRAIN_S=60 SP_DATA_ARGS="--shards 1200 48 1 1 --grasps-per-object 96" \
+# the evaluation reports and the logs. Example (twenty-sixth session: 300 s, then 100 s on the warm machine):
+#   SP_VARIANTS=full SP_DATA_S=300 SP_TRAIN_S=60 SP_DATA_ARGS="--shards 1200 48 1 1 --grasps-per-object 96" \
 #       bash train/sp_gpu_variants.sh
 set -uo pipefail
 export MUJOCO_GL=disable
