@@ -35,23 +35,14 @@
 # nothing imports OpenGL, and without it the wheels and the repository fit the 64 MiB a call carries). Example:
 #   STAGES="perception" DATA_S=110 SEG_S=170 SHAPE_S=140 UNC_S=30 bash eval/gpu_session.sh
 set -uo pipefail
-export MUJOCO_GL=disable  # no GL context is needed; the image's EGL is unusable from the wheels
 start=$(date +%s)
 stages=" ${STAGES:-perception costs robot} "
 call=${CALL_SECONDS:-570}
 left() { echo $(( call - ($(date +%s) - start) )); }
 quiet() { grep --line-buffered -v -i -e "warp" -e "^WARNING" -e "^$" -e "unstable"; }
-# the wheels go to /tmp/site, which stays while the machine is warm: a call that follows on the same machine needs
-# no .whl in its carry, which leaves room for weights (e.g. the SP networks beside the completer)
-export PYTHONPATH=/tmp/site:$PWD
-if ! python3 -c "import mujoco, flax, optax, trimesh, tyro, rich" 2>/dev/null; then
-  if ! ls .whl/*.whl >/dev/null 2>&1; then
-    echo "error: the dependencies are not installed on this machine and .whl/ is empty: carry [\".whl\"]" >&2
-    exit 1
-  fi
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
-fi
-export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
+# the wheels go to /tmp/site, which stays while the machine is warm (e.g. the SP networks can travel beside the
+# completer on a call that follows)
+source eval/device_env.sh
 
 flatten() {  # flatten <checkpoint dir> <target dir>: config.json + params (split when over 15 MB)
   mkdir -p "$2"

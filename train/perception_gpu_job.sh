@@ -7,9 +7,7 @@
 # from the shipped weights, time budgets). Run from the repository root with carry [".whl"] after
 # /work/shared/tools/gpu-wheels.sh embreex.
 set -uo pipefail
-python3 -c "import mujoco, flax, optax, trimesh" 2>/dev/null || \
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
-export PYTHONPATH=/tmp/site:$PWD
+source eval/device_env.sh
 nvidia-smi -L; nproc
 filter() { grep --line-buffered -v -i -e "warp" -e "^WARNING" -e "^$" -e "unstable"; }
 XLA_PYTHON_CLIENT_PREALLOCATE=false python3 eval/perception.py --speed-only --random-weights \

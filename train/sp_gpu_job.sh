@@ -5,10 +5,7 @@
 # repository root with carry [".whl"]; extra arguments go to train/sp_train.py, e.g.
 #   bash train/sp_gpu_job.sh --recipe full --data-budget-s 250 --train-seconds 75
 set -uo pipefail
-if ! python3 -c "import mujoco, flax, optax, trimesh, tyro, rich" 2>/dev/null; then
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
-  export PYTHONPATH=/tmp/site:$PWD
-fi
+source eval/device_env.sh
 nvidia-smi -L 2>/dev/null; nproc
 filter() { grep --line-buffered -v -i -e "warp" -e "^WARNING" -e "^$" -e "unstable"; }
 mkdir -p "$OUT"

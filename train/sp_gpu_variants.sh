@@ -16,15 +16,7 @@
 #   SP_VARIANTS=full SP_DATA_S=300 SP_TRAIN_S=60 SP_DATA_ARGS="--shards 1200 48 1 1 --grasps-per-object 96" \
 #       bash train/sp_gpu_variants.sh
 set -uo pipefail
-export MUJOCO_GL=disable
-export PYTHONPATH=/tmp/site:$PWD JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache
-if ! python3 -c "import mujoco, flax, optax, trimesh, tyro, rich" 2>/dev/null; then
-  if ! ls .whl/*.whl >/dev/null 2>&1; then
-    echo "error: the dependencies are not installed on this machine and .whl/ is empty: carry [\".whl\"]" >&2
-    exit 1
-  fi
-  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site .whl/*.whl || exit 1
-fi
+source eval/device_env.sh
 read -r -a data_args <<< "${SP_DATA_ARGS:-}"
 budget=${SP_DATA_S:-0}
 mkdir -p /tmp/spv "$OUT"

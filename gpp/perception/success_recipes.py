@@ -21,6 +21,7 @@ from gpp.perception.success import (
     label_key,
     load_success,
     network_inputs,
+    read_success_config,
     save_success,
     sp_weight_paths,
 )
@@ -210,12 +211,16 @@ def run_sp_recipe(
         if recipe.init_weights:
             init_path = sp_weight_paths(recipe.task, recipe.init_weights)[kind]
             init = load_success(init_path, kind)
+            _, start_metadata = read_success_config(init_path)
             init_record = {
                 "weights": recipe.init_weights,
                 # a shipped set is named (its absolute path is this machine's); a folder is kept as given
                 "path": None if recipe.init_weights in SP_WEIGHT_SETS else str(init_path),
                 "digest": weights_digest(init_path),
                 "temperature": init.config.temperature,
+                # the start's own training record (with its own init_weights, so the chain of stages back to
+                # random weights stays in the checkpoint), less its per-step validation curve
+                "metadata": {k: v for k, v in start_metadata.items() if k != "validation_bce"},
             }
             model_config = dataclasses.replace(
                 init.config, label=model_config.label, certainty_input=model_config.certainty_input
@@ -279,13 +284,7 @@ def recalibrate_sp_set(
     weights: the label rates move with the perception, and with them the calibration), without retraining.
     Writes out_dir/sp_<kind>/<set> (the parameters unchanged; config.json's temperature refitted, the
     previous one and the data kept in its metadata under "recalibration"). Returns {kind: that record}."""
-    from gpp.perception.success import (
-        KINDS,
-        WEIGHT_DIRS,
-        default_sp_weights,
-        load_success,
-        read_success_config,
-    )
+    from gpp.perception.success import WEIGHT_DIRS, default_sp_weights
 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     dataset = load_sp_dataset(data_dir)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -51,22 +52,25 @@ def _augment_place(points: jax.Array, key: jax.Array) -> jax.Array:
     return points.at[:, :3].set(points[:, :3] @ rotation.T)  # the certainty column (if any) stays
 
 
-def _mirror_grasp(points: jax.Array, key: jax.Array) -> jax.Array:
-    """`_augment_grasp` and, with probability 1/2, the mirror x -> -x through the fingers' mid-plane (ours):
-    the hand, its closing region and the antipodal and collision tests are symmetric under it, so the
-    mirrored object in the mirrored grasp has the same outcome. With the half turn that is the four-element
-    group {1, turn, mirror x, mirror y}."""
-    turn_key, mirror_key = jax.random.split(key)
-    mirror = jnp.where(jax.random.bernoulli(mirror_key), -1.0, 1.0)
-    return _augment_grasp(points, turn_key).at[:, 0].multiply(mirror)
+Augment = Callable[[jax.Array, jax.Array], jax.Array]  # (points, key) -> points
 
 
-def _mirror_place(points: jax.Array, key: jax.Array) -> jax.Array:
-    """`_augment_place` and, with probability 1/2, the mirror x -> -x through the vertical plane (ours):
-    resting stability is mirror-symmetric."""
-    yaw_key, mirror_key = jax.random.split(key)
-    mirror = jnp.where(jax.random.bernoulli(mirror_key), -1.0, 1.0)
-    return _augment_place(points, yaw_key).at[:, 0].multiply(mirror)
+def _mirrored(augment: Augment) -> Augment:
+    """`augment` and, with probability 1/2, the mirror x -> -x (ours). Grasps: through the fingers'
+    mid-plane; the hand, its closing region and the antipodal and collision tests are symmetric under it, so
+    the mirrored object in the mirrored grasp has the same outcome (with the half turn: the group {1, turn,
+    mirror x, mirror y}). Places: through a vertical plane; resting stability is mirror-symmetric."""
+
+    def both(points: jax.Array, key: jax.Array) -> jax.Array:
+        augment_key, mirror_key = jax.random.split(key)
+        mirror = jnp.where(jax.random.bernoulli(mirror_key), -1.0, 1.0)
+        return augment(points, augment_key).at[:, 0].multiply(mirror)
+
+    return both
+
+
+_mirror_grasp = _mirrored(_augment_grasp)
+_mirror_place = _mirrored(_augment_place)
 
 
 _AUGMENT = {
@@ -111,8 +115,9 @@ def train_success(
     if len(labels) != len(inputs) or len(inputs) == 0:
         raise GppError(f"need one label per input and at least one sample, got {len(inputs)}/{len(labels)}")
     if init is not None:
-        fields = ("kind", "num_points", "encoder_widths1", "encoder_widths2", "head_widths", "input_unit")
-        fields += ("certainty_input",)
+        # everything but the calibration and inference settings must match the network being fine-tuned
+        settings = {"temperature", "compute_dtype", "label", "min_points"}
+        fields = [f.name for f in dataclasses.fields(model_config) if f.name not in settings]
         differ = [f for f in fields if getattr(init.config, f) != getattr(model_config, f)]
         if differ:
             raise GppError(

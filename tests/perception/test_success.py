@@ -520,4 +520,5 @@ def test_fine_tuning_starts_from_the_given_weights_and_keeps_them_when_no_step_h
     record = metadata["init_weights"]
     assert record["weights"] == str(start)
     assert record["digest"] == weights_digest(start / "sp_grasp" / "default")
+    assert record["metadata"]["recipe"] == "tiny" and "validation_bce" not in record["metadata"]
     assert metadata["validation_bce"][0][0] == 0  # the starting weights were validated
