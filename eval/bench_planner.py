@@ -61,6 +61,9 @@ class Args:
     heuristic_repeats: int = 20
     """Runs per case of the heuristic-table timing (A*'s relaxed heuristic with the early-exit masked
     minimum beside the plain one, on planner-shaped graphs; 0: skip)."""
+    pair_prefilter: str = "device"
+    """The grasp sampler's antipodal pair pre-filter: device (jitted float32) or host (the float64 NumPy
+    reference); both give the same pairs, so the same plans."""
     profile_object: int = -1
     """Also profile one plan per cost of this object (index into the objects; -1: none) with cProfile, draws
     on the main thread, and write the most expensive calls to <out>.profile.txt."""
@@ -73,6 +76,7 @@ def main(args: Args) -> None:
     from rich.table import Table
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
+    from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER
     from gpp.planning.benchmark import (
         benchmark_object,
         heuristic_timing,
@@ -88,6 +92,10 @@ def main(args: Args) -> None:
     if args.profile_object >= args.objects:
         raise SystemExit(f"error: --profile-object {args.profile_object}: there are {args.objects} objects")
     console = Console(width=220)
+    try:
+        grasp_sampler = dataclasses.replace(DEFAULT_GRASP_SAMPLER, pair_prefilter=args.pair_prefilter)
+    except ValueError as error:
+        raise SystemExit(f"error: --pair-prefilter: {error}") from None
     sp = sp_for_benchmark(args.sp, args.sp_dtype) if "sp" in args.costs else None
     objects = [
         benchmark_object(args.categories[i % len(args.categories)], 1000 + i, args.seed)
@@ -149,6 +157,7 @@ def main(args: Args) -> None:
             progress=lambda cost: status.update(f"planning with cost {cost!r}"),
             sp=sp,
             on_row=write,
+            grasp_sampler=grasp_sampler,
         )
     table = Table(title=f"regrasp planning per object ({jax.default_backend()}, {args.objects} objects)")
     for column in (
@@ -203,7 +212,15 @@ def main(args: Args) -> None:
         obj = objects[args.profile_object]
         with console.status("profiling"):
             texts = [
-                profile_plan(obj, cost, config, args.samples, args.seed + args.profile_object, sp)
+                profile_plan(
+                    obj,
+                    cost,
+                    config,
+                    args.samples,
+                    args.seed + args.profile_object,
+                    sp,
+                    grasp_sampler=grasp_sampler,
+                )
                 for cost in args.costs
             ]
         path = args.out.with_suffix(".profile.txt")

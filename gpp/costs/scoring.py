@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -118,6 +118,24 @@ def _score(
     return Scores(grasp_costs, place_costs, g, p)
 
 
+def _as_input(values: Any, dtype: Any) -> Any:
+    """A jax array as it is (on its device); anything else converted by NumPy on the host, so that no eager
+    device operation runs per call (the jitted call transfers it; on an accelerator each eager conversion is
+    a dispatch of its own)."""
+    return jnp.asarray(values, dtype) if isinstance(values, jax.Array) else np.asarray(values, dtype)
+
+
+def uncommitted_key(key: jax.Array) -> jax.Array:
+    """A PRNG key as a jitted computation may take beside its other inputs: a key committed to a device
+    (`gpp.planning.regrasp.host_key` commits the planner's to the CPU) is rebuilt, same bits, from its data
+    uncommitted, since a committed CPU key would pull an accelerator computation onto the CPU (or clash
+    with inputs on other devices); an uncommitted key is returned as it is."""
+    if isinstance(key, jax.Array) and getattr(key, "committed", False):
+        data = np.asarray(jax.random.key_data(key))
+        return jax.random.wrap_key_data(data, impl=jax.random.key_impl(key))
+    return key
+
+
 def score_grasps_and_places(
     preset: str | CostPreset,
     cloud: ObjectCloud,
@@ -145,8 +163,8 @@ def score_grasps_and_places(
     Shapes are static: keep G, P and the padded N fixed across calls to compile once.
     """
     preset = get_preset(preset)
-    poses = jnp.asarray(world_from_hand, jnp.float32).reshape(-1, 4, 4)
-    places = jnp.asarray(placed_from_cloud, jnp.float32).reshape(-1, 4, 4)
+    poses = _as_input(world_from_hand, np.float32).reshape(-1, 4, 4)
+    places = _as_input(placed_from_cloud, np.float32).reshape(-1, 4, 4)
     if "cu" in preset.place and places.shape[0] > 0:
         if support_triangles is None:
             raise GppError(
@@ -155,18 +173,18 @@ def score_grasps_and_places(
         if np.any(np.asarray(support_triangles) < 0):
             raise GppError("the 'cu' cost needs a contact triangle for every placement (found -1 entries)")
     triangles = (
-        jnp.zeros((places.shape[0], 3), jnp.int32)
+        np.zeros((places.shape[0], 3), np.int32)
         if support_triangles is None
-        else jnp.asarray(support_triangles, jnp.int32)
+        else _as_input(support_triangles, np.int32)
     )
     if preset.needs_samples and samples is None:
         if key is None:
             raise GppError(
                 f"the {preset.name!r} cost samples shapes: pass key= (a jax PRNG key or an int seed)"
             )
-        key = jax.random.key(key) if isinstance(key, int) else key
-    elif key is None or isinstance(key, int):
-        key = jax.random.key(0 if key is None else key)
+        key = uncommitted_key(jax.random.key(key) if isinstance(key, int) else key)
+    else:
+        key = None  # not used: no shape samples are drawn
     sp_spec, sp_params = None, (None, None)
     if preset.needs_sp:
         if sp is None:

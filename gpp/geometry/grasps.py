@@ -24,12 +24,15 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 from gpp.geometry.antipodal import DEFAULT_ANTIPODAL, AntipodalConfig, antipodal_test
 from gpp.geometry.cloud import pad_cloud, voxel_downsample
 from gpp.geometry.collision import hand_collides
 from gpp.geometry.gripper import GripperConfig
+
+PAIR_PREFILTERS = ("device", "host")  # where `antipodal_pairs` runs its conservative pre-filter
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,12 +76,17 @@ class GraspSamplerConfig:
     # survivors.) Ours; `sample_grasps` and first calls are not capped.
     max_candidates_per_grasp: float = 32.0
     prune_blocked_pairs: bool = True  # drop pairs that cannot give a collision-free hand (exact); ours
+    pair_prefilter: str = "device"  # `antipodal_pairs`' pre-filter: "device" or "host" (same pairs); ours
 
     def __post_init__(self) -> None:
         if self.collision_margin < 0.0:
             raise ValueError(f"collision_margin must be >= 0, got {self.collision_margin}")
         if self.max_candidates_per_grasp <= 0.0:
             raise ValueError(f"max_candidates_per_grasp must be > 0, got {self.max_candidates_per_grasp}")
+        if self.pair_prefilter not in PAIR_PREFILTERS:
+            raise ValueError(
+                f"unknown pair_prefilter {self.pair_prefilter!r}; valid choices: {', '.join(PAIR_PREFILTERS)}"
+            )
         gripper = self.antipodal.gripper
         base = {f.name: getattr(gripper, f.name) for f in dataclasses.fields(GripperConfig)}
         wanted = SamplerGripper(**base, collision_margin=self.collision_margin)
@@ -103,33 +111,75 @@ class GraspSamples:
     candidates_tested: int
 
 
-def antipodal_pairs(
-    points: np.ndarray,
-    normals: np.ndarray,
-    cos_theta: float,
-    max_width: float,
-    chunk: int = 256,
-) -> np.ndarray:
-    """Host: (P, 2) int pairs (i, j) with (p_i - p_j)/|.| . n_i >= cos_theta, -(...) . n_j >= cos_theta and
-    |p_i - p_j| < max_width. Both orders appear, as in the reference code.
+_PREFILTER_ENTRIES = 1 << 22  # pair entries per device pre-filter call (4 M: 16 MB per float32 plane)
 
-    Ours, for speed (the very same pairs, tested against the direct N x N test): a conservative pre-filter
-    from three matrix products per chunk (p_i . n_i - p_j . n_i, p_j . n_j - p_i . n_j and the squared
-    distance, each compared with a margin far above their rounding error), then the direct test, with the
-    direct test's own float64 expressions, on the few pairs that pass it (1-5 % at the default cone). 3.7x
-    on the benchmark objects on the idle 2-core CPU (0.080 -> 0.022 s for 1,024 points; docs/planning.md).
-    """
-    points = np.asarray(points, np.float64)
-    normals = np.asarray(normals, np.float64)
-    if not len(points):
-        return np.zeros((0, 2), np.int64)
+
+@functools.partial(jax.jit, static_argnames=("cone",))
+def _device_prefilter(rows, row_normals, row_ok, points, normals, ok, c2, w2, margin, margin2, cone: bool):
+    """(R, N) bool, the conservative pre-filter of `antipodal_pairs` for rows (R, 3) against points (N, 3)
+    (normals beside them, ok/row_ok: real entries), in float32 on the accelerator. Each entry is three
+    products summed elementwise, not a matrix product, so no reduced-precision dot (e.g. TF32) is used."""
+
+    def dots(a, b):  # (R, 3), (N, 3) -> (R, N) a_r . b_n
+        return a[:, None, 0] * b[None, :, 0] + a[:, None, 1] * b[None, :, 1] + a[:, None, 2] * b[None, :, 2]
+
+    squared = jnp.sum(points * points, axis=-1)
+    row_squared = jnp.sum(rows * rows, axis=-1)
+    d_i = jnp.sum(rows * row_normals, axis=-1)[:, None] - dots(row_normals, points)  # (p_i - p_j) . n_i
+    d_j = jnp.sum(points * normals, axis=-1)[None, :] - dots(rows, normals)  # (p_j - p_i) . n_j
+    length2 = row_squared[:, None] + squared[None, :] - 2.0 * dots(rows, points)
+    keep = (length2 < w2 + margin2) & row_ok[:, None] & ok[None, :]
+    if cone:
+        keep &= (d_i > -margin) & (d_j > -margin)
+        bar = c2 * length2 - margin2  # cos >= c >= 0 needs d >= 0 and d^2 >= c^2 |p_i - p_j|^2
+        keep &= (d_i * jnp.abs(d_i) >= bar) & (d_j * jnp.abs(d_j) >= bar)
+    return keep
+
+
+def _candidates_device(points: np.ndarray, normals: np.ndarray, cos_theta: float, max_width: float):
+    """(i, j) int arrays, row-major: the pairs that pass the float32 device pre-filter. The cloud is centred
+    (in float64) before rounding to float32; with s its extent (at least max_width), the margins, 1e-4 s for
+    the projections d and 1e-4 s^2 for the squared quantities, are over 40x their float32 rounding (input
+    rounding 6e-8 s, each product-sum ~4e-7 s or s^2), so every pair of the exact test passes (extra pairs
+    only cost exact-test time)."""
+    n = len(points)
+    centred = points - points.mean(axis=0)
+    scale = max(float(np.max(np.abs(centred))), max_width, 1e-3)
+    size = max(64, 1 << int(np.ceil(np.log2(n))))
+    padded = np.zeros((size, 3), np.float32)
+    padded_normals = np.zeros((size, 3), np.float32)
+    padded[:n], padded_normals[:n] = centred, normals
+    ok = np.arange(size) < n
+    block = max(1, min(size, _PREFILTER_ENTRIES // size))
+    args = (cos_theta * cos_theta, max_width * max_width, 1e-4 * scale, 1e-4 * scale * scale)
+    args = tuple(np.float32(a) for a in args)
+    masks = [
+        _device_prefilter(
+            padded[start : start + block],
+            padded_normals[start : start + block],
+            ok[start : start + block],
+            padded,
+            padded_normals,
+            ok,
+            *args,
+            cone=cos_theta >= 0.0,
+        )
+        for start in range(0, size, block)  # size and block are powers of two: every block is full
+    ]
+    i, j = np.nonzero(np.concatenate([np.asarray(m) for m in masks])[:n, :n])
+    return i, j
+
+
+def _candidates_host(points: np.ndarray, normals: np.ndarray, cos_theta: float, max_width: float, chunk: int):
+    """(i, j) int arrays, row-major: the pairs that pass the float64 host pre-filter (three matrix products
+    per chunk of rows, each compared with a margin far above their rounding error)."""
     squared = np.einsum("nk,nk->n", points, points)
     own = np.einsum("nk,nk->n", points, normals)  # p_i . n_i
     scale = max(float(np.max(np.abs(points))), 1.0)
     # the products' rounding is ~1e-15 scale^2; the margin only lets more pairs through to the exact test
     margin = 1e-9 * scale * scale
     c2 = cos_theta * cos_theta
-    out = []
+    rows, cols = [], []
     for start in range(0, len(points), chunk):
         p_i, n_i = points[start : start + chunk], normals[start : start + chunk]
         d_i = own[start : start + chunk, None] - n_i @ points.T  # (p_i - p_j) . n_i
@@ -142,15 +192,46 @@ def antipodal_pairs(
                 d_j * np.abs(d_j) >= c2 * length2 - margin
             )
         i, j = np.nonzero(keep)
-        i = i + start
-        line = points[i] - points[j]  # from j to i
-        length = np.linalg.norm(line, axis=-1)
-        safe = np.where(length > 0, length, 1.0)
-        cos_i = np.einsum("pk,pk->p", line, normals[i]) / safe
-        cos_j = -np.einsum("pk,pk->p", line, normals[j]) / safe
-        ok = (length > 0) & (length < max_width) & (cos_i >= cos_theta) & (cos_j >= cos_theta)
-        out.append(np.stack([i[ok], j[ok]], axis=1))
-    return np.concatenate(out, axis=0)
+        rows.append(i + start)
+        cols.append(j)
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+def antipodal_pairs(
+    points: np.ndarray,
+    normals: np.ndarray,
+    cos_theta: float,
+    max_width: float,
+    chunk: int = 256,
+    prefilter: str = "device",
+) -> np.ndarray:
+    """(P, 2) int pairs (i, j) with (p_i - p_j)/|.| . n_i >= cos_theta, -(...) . n_j >= cos_theta and
+    |p_i - p_j| < max_width, in row-major order. Both orders appear, as in the reference code.
+
+    Ours, for speed (the very same pairs, tested against the direct N x N test): a conservative pre-filter,
+    then the direct test, with the direct test's own float64 expressions, on the few pairs that pass it
+    (1-5 % at the default cone). prefilter: "device" (default) runs it as one jitted float32 call per 4 M
+    entries (`_candidates_device`); "host" as three float64 NumPy matrix products per `chunk` rows (the
+    reference; 3.7x faster than the direct test on the benchmark objects). Both give the same pairs (tested);
+    on the idle 2-core CPU the device pre-filter takes 6 ms against the host's 30 ms for 1,024 points.
+    """
+    if prefilter not in PAIR_PREFILTERS:
+        raise ValueError(f"unknown pair prefilter {prefilter!r}; valid choices: {', '.join(PAIR_PREFILTERS)}")
+    points = np.asarray(points, np.float64)
+    normals = np.asarray(normals, np.float64)
+    if not len(points):
+        return np.zeros((0, 2), np.int64)
+    if prefilter == "device":
+        i, j = _candidates_device(points, normals, cos_theta, max_width)
+    else:
+        i, j = _candidates_host(points, normals, cos_theta, max_width, chunk)
+    line = points[i] - points[j]  # from j to i
+    length = np.linalg.norm(line, axis=-1)
+    safe = np.where(length > 0, length, 1.0)
+    cos_i = np.einsum("pk,pk->p", line, normals[i]) / safe
+    cos_j = -np.einsum("pk,pk->p", line, normals[j]) / safe
+    ok = (length > 0) & (length < max_width) & (cos_i >= cos_theta) & (cos_j >= cos_theta)
+    return np.stack([i[ok], j[ok]], axis=1).astype(np.int64)
 
 
 def blocked_pairs(
@@ -227,7 +308,11 @@ def sampler_pairs(
     if len(points) > config.max_pair_points:
         subset = np.sort(rng.choice(len(points), config.max_pair_points, replace=False))
     pairs = antipodal_pairs(
-        points[subset], normals[subset], config.antipodal.cos_theta, config.antipodal.gripper.max_width
+        points[subset],
+        normals[subset],
+        config.antipodal.cos_theta,
+        config.antipodal.gripper.max_width,
+        prefilter=config.pair_prefilter,
     )
     pairs = subset[pairs]
     if config.prune_blocked_pairs and len(pairs):

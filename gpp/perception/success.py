@@ -505,7 +505,11 @@ def raw_grasp_candidates(points: np.ndarray, normals: np.ndarray, n: int, seed: 
     if len(points) > config.max_pair_points:
         subset = np.sort(rng.choice(len(points), config.max_pair_points, replace=False))
     pairs = antipodal_pairs(
-        points[subset], normals[subset], config.antipodal.cos_theta, config.antipodal.gripper.max_width
+        points[subset],
+        normals[subset],
+        config.antipodal.cos_theta,
+        config.antipodal.gripper.max_width,
+        prefilter=config.pair_prefilter,
     )
     if len(pairs) == 0 or n <= 0:
         return np.zeros((0, 4, 4))

@@ -29,6 +29,7 @@ from gpp.costs.scoring import DEFAULT_COSTS, CostConfig
 from gpp.costs.sp import SPModels
 from gpp.errors import GppError, unknown_name
 from gpp.frames import CANONICAL_GOAL_XY, TABLE_Z
+from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, GraspSamplerConfig, rejection_counts
 from gpp.planning.astar import RegraspGraph, heuristic_table, masked_min_reference
 from gpp.planning.components import ComponentOptions, default_components
 from gpp.planning.regrasp import (
@@ -202,12 +203,22 @@ def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | No
 
 
 def components_for(
-    cost: str, reference: bool, mc_samples: int, motion: bool, sp: SPModels | None = None
+    cost: str,
+    reference: bool,
+    mc_samples: int,
+    motion: bool,
+    sp: SPModels | None = None,
+    grasp_sampler: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
 ) -> Components:
     """Real components for one cost; `reference` scores with the NumPy loops. sp: the "sp" cost's
-    predictors (None: `standin_sp`)."""
+    predictors (None: `standin_sp`); grasp_sampler: the sampler's config (e.g. the host pair pre-filter)."""
     cost_config = dataclasses.replace(DEFAULT_COSTS, mc=MCConfig(n_samples=mc_samples))
-    options = ComponentOptions(cost_config=cost_config, reference_costs=reference, motion_planning=motion)
+    options = ComponentOptions(
+        cost_config=cost_config,
+        grasp_sampler=grasp_sampler,
+        reference_costs=reference,
+        motion_planning=motion,
+    )
     models = (sp or standin_sp()) if cost == "sp" else None
     components = default_components(cost, options, sp=models)
     if reference and cost == "sp":
@@ -244,17 +255,19 @@ def run_benchmark(
     progress: Callable[[str], None] | None = None,
     sp: SPModels | None = None,
     on_row: Callable[[list[dict[str, Any]]], None] | None = None,
+    grasp_sampler: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
 ) -> list[dict[str, Any]]:
     """For each cost: plan every object with the jitted scorer (after one warm-up plan that compiles) and,
     if `reference`, with the NumPy reference scorer on the same seeds. One row per cost with per-object
     results, medians and the reference/jitted time ratio. sp: the "sp" cost's predictors (None: the
-    stand-ins). on_row: called with the rows so far after each cost (e.g. to write them as they come)."""
+    stand-ins). on_row: called with the rows so far after each cost (e.g. to write them as they come).
+    grasp_sampler: the grasp sampler's config of both planners."""
     goal = canonical_goal()
     rows = []
     for cost in costs or preset_names():
         if progress is not None:
             progress(cost)
-        fast = components_for(cost, False, mc_samples, motion, sp)
+        fast = components_for(cost, False, mc_samples, motion, sp, grasp_sampler)
         start = time.perf_counter()
         plan_regrasp([objects[0]], [(goal, 0.0, 0)], np.zeros((0, 3)), fast, config, key=seed + 10_000)
         warm_score_shapes(fast, objects[0], config)
@@ -271,7 +284,7 @@ def run_benchmark(
             "per_iteration_median_s": float(np.median([r["per_iteration_s"] for r in jitted])),
         }
         if reference:
-            slow = components_for(cost, True, mc_samples, motion, sp)
+            slow = components_for(cost, True, mc_samples, motion, sp, grasp_sampler)
             ref = [
                 _row(plan_regrasp([o], [(goal, 0.0, 0)], np.zeros((0, 3)), slow, config, key=seed + i))
                 for i, o in enumerate(objects)
@@ -373,6 +386,7 @@ def profile_plan(
     seed: int = 0,
     sp: SPModels | None = None,
     top: int = 40,
+    grasp_sampler: GraspSamplerConfig = DEFAULT_GRASP_SAMPLER,
 ) -> str:
     """cProfile of one plan of `obj` with `cost` (after a warm-up plan that compiles), the draws made on the
     calling thread (`pipeline` off, so the profile sees the sampler too): the `top` calls by cumulative
@@ -382,7 +396,7 @@ def profile_plan(
     import io
     import pstats
 
-    components = components_for(cost, False, mc_samples, False, sp)
+    components = components_for(cost, False, mc_samples, False, sp, grasp_sampler)
     config = dataclasses.replace(config, pipeline=False)
     goal = canonical_goal()
     plan_regrasp([obj], [(goal, 0.0, 0)], np.zeros((0, 3)), components, config, key=seed + 10_000)
@@ -404,7 +418,6 @@ def sampler_rejections(
     """Per object: `gpp.geometry.grasps.rejection_counts` of the default sampler on its object-frame cloud,
     on all antipodal pairs and on the pairs left after dropping the blocked ones (what the sampler draws
     from), `n_candidates` candidates each."""
-    from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, rejection_counts
 
     rows = []
     for name, obj in zip(names, objects, strict=True):

@@ -18,7 +18,7 @@ import numpy as np
 from gpp.costs.inputs import make_object_cloud
 from gpp.costs.mc import sample_shapes
 from gpp.costs.presets import CostPreset, get_preset
-from gpp.costs.scoring import DEFAULT_COSTS, CostConfig, score_grasps_and_places
+from gpp.costs.scoring import DEFAULT_COSTS, CostConfig, score_grasps_and_places, uncommitted_key
 from gpp.geometry.antipodal import AntipodalConfig, antipodal_test
 from gpp.geometry.cloud import pad_cloud, voxel_downsample
 from gpp.geometry.collision import hand_collides
@@ -103,7 +103,10 @@ def _chunked(fn: Any, poses: np.ndarray, chunk: int, *args: Any) -> np.ndarray:
     for start in range(0, len(poses), chunk):
         block = poses[start : start + chunk]
         if len(block) < chunk:
-            block = np.concatenate([block, np.tile(np.eye(4, dtype=np.float32), (chunk - len(block), 1, 1))])
+            padded = np.empty((chunk, 4, 4), np.float32)
+            padded[: len(block)] = block
+            padded[len(block) :] = np.eye(4, dtype=np.float32)
+            block = padded
         out.append(fn(*args, block))
     return np.concatenate([np.asarray(o) for o in out])[: len(poses)] if out else np.zeros(0, bool)
 
@@ -153,15 +156,16 @@ def check_grasp_poses(
 class PreparedCloud(NamedTuple):
     """A cloud as the planner's grasp sampler uses it, built once per object (`prepare_cloud`): the points
     and normals (N, 3) float32, their padded copies and mask, the padded 5 mm collision voxels and mask,
-    the sampler's point pairs (P, 2) and their hand frames (`pair_frames`)."""
+    the sampler's point pairs (P, 2) and their hand frames (`pair_frames`). The padded arrays are jax arrays
+    on the default device, put there once, so that the per-round checks do not transfer them again."""
 
     points: np.ndarray
     normals: np.ndarray
-    padded_points: np.ndarray
-    padded_normals: np.ndarray
-    mask: np.ndarray
-    padded_voxels: np.ndarray
-    voxel_mask: np.ndarray
+    padded_points: jax.Array
+    padded_normals: jax.Array
+    mask: jax.Array
+    padded_voxels: jax.Array
+    voxel_mask: jax.Array
     pairs: np.ndarray
     frames: PairFrames
 
@@ -182,17 +186,8 @@ def prepare_cloud(
     if pairs is None:
         pairs = sampler_pairs(points, normals, rng, config, voxels=voxels)
     pairs = np.asarray(pairs)
-    return PreparedCloud(
-        points,
-        normals,
-        padded_points,
-        padded_normals,
-        mask,
-        padded_voxels,
-        voxel_mask,
-        pairs,
-        pair_frames(points, pairs),
-    )
+    on_device = jax.device_put((padded_points, padded_normals, mask, padded_voxels, voxel_mask))
+    return PreparedCloud(points, normals, *on_device, pairs, pair_frames(points, pairs))
 
 
 def sample_grasp_rounds(
@@ -340,7 +335,7 @@ class BatchedScorer:
         )
         samples = None
         if self.preset.needs_samples:
-            samples = _SAMPLE_SHAPES(key, padded, uncertainties, config=self.config.mc)
+            samples = _SAMPLE_SHAPES(uncommitted_key(key), padded, uncertainties, config=self.config.mc)
         return (padded, uncertainties), samples
 
     def _inputs(self, key: jax.Array, cloud: ObjectFrameCloud):

@@ -484,6 +484,22 @@ def _obstacles_for(
 # -------------------------------------------------------------------------------------------- planner
 
 
+def host_key(key: jax.Array) -> jax.Array:
+    """`key` on the host's CPU device (unchanged where JAX has no CPU backend, e.g. JAX_PLATFORMS=cuda).
+
+    Ours, for speed: the planner splits and indexes its keys a few times per iteration and turns them into
+    the host samplers' NumPy seeds; on an accelerator each of those is a dispatch and the seeds a transfer
+    that waits for it (about 2 ms per iteration on the H100). Threefry gives the same bits on every backend,
+    so the draws, and the plans, are unchanged. A scorer that passes a key into an accelerator computation
+    must not hand it over committed to the CPU (`gpp.costs.scoring.uncommitted_key`).
+    """
+    try:
+        cpu = jax.devices("cpu")[0]
+    except RuntimeError:
+        return key
+    return jax.device_put(key, cpu)
+
+
 def plan_regrasp(
     objects: Sequence[ObjectToPlan],
     goals: Sequence[GoalLike | tuple],
@@ -504,8 +520,7 @@ def plan_regrasp(
     stats = _Stats()
     weights = components.weights
     goal_list = _as_goals(goals)
-    if isinstance(key, int):
-        key = jax.random.key(key)
+    key = host_key(jax.random.key(key) if isinstance(key, int) else key)
     if not objects:
         return _no_plan("no objects to plan for", _diagnostics([], stats, wall))
     bad = sorted({g.object_index for g in goal_list if not 0 <= g.object_index < len(objects)})

@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 
 from gpp.costs.presets import PRESETS, get_preset, preset_names
-from gpp.costs.scoring import score_grasps_and_places
+from gpp.costs.scoring import score_grasps_and_places, uncommitted_key
 from gpp.costs.sp import GRASP_INPUT_POINTS, SPModels, grasp_input, place_input
 from gpp.errors import GppError
 from gpp.geometry.gripper import DEFAULT_GRIPPER
+from gpp.planning.regrasp import host_key
 
 
 def test_preset_registry_and_weights():
@@ -64,6 +65,27 @@ def test_mc_cost_is_half_log_of_laplace_counts(scene):
     assert np.allclose(
         np.asarray(both.grasp_costs), np.asarray(scores.grasp_costs) + np.asarray(gq.grasp_costs), atol=1e-4
     )
+
+
+def test_a_committed_key_scores_as_its_uncommitted_copy_and_inputs_may_be_host_or_device(scene):
+    """The planner's keys live on the CPU (`host_key`): the scorer rebuilds such a key uncommitted, with the
+    same bits, so the MC samples are the same; NumPy float64 and jax float32 inputs give the same costs."""
+    args = (scene["cloud"], scene["unc"])
+    grasps, places = scene["grasps"], scene["places"].placed_from_cloud
+    committed = host_key(jax.random.key(5))
+    assert committed.committed
+    copy = uncommitted_key(committed)
+    assert not copy.committed
+    assert np.array_equal(jax.random.key_data(copy), jax.random.key_data(jax.random.key(5)))
+    assert uncommitted_key(copy) is copy
+    want = score_grasps_and_places("mc", *args, grasps, places, key=jax.random.key(5))
+    got = score_grasps_and_places(
+        "mc", *args, np.asarray(grasps, np.float64), np.asarray(places), key=committed
+    )
+    np.testing.assert_array_equal(np.asarray(got.grasp_costs), np.asarray(want.grasp_costs))
+    np.testing.assert_array_equal(np.asarray(got.place_costs), np.asarray(want.place_costs))
+    on_device = score_grasps_and_places("mc", *args, jnp.asarray(grasps), jnp.asarray(places), key=5)
+    np.testing.assert_array_equal(np.asarray(on_device.grasp_costs), np.asarray(want.grasp_costs))
 
 
 def test_scorer_input_errors(scene):

@@ -59,10 +59,14 @@ def test_voxel_downsample_keeps_one_centroid_per_voxel():
     assert np.allclose(sorted(voxels[:, 0]), [0.002, 0.011], atol=1e-6)
 
 
-def test_antipodal_pairs_match_brute_force(box):
+@pytest.mark.parametrize("prefilter", ["device", "host"])
+def test_antipodal_pairs_match_brute_force(box, prefilter):
     points, normals = box
     points, normals = points[:120], normals[:120]
-    pairs = {tuple(p) for p in antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085, chunk=37)}
+    found = antipodal_pairs(
+        points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085, chunk=37, prefilter=prefilter
+    )
+    pairs = {tuple(p) for p in found}
     brute = set()
     for i in range(len(points)):
         for j in range(len(points)):
@@ -76,6 +80,27 @@ def test_antipodal_pairs_match_brute_force(box):
                 ):
                     brute.add((i, j))
     assert pairs == brute and len(pairs) > 0
+
+
+@pytest.mark.parametrize(
+    ("n", "shift", "cos_theta"), [(300, 0.0, 0.7), (2100, 0.0, 0.9), (500, 40.0, 0.8), (257, 0.0, -0.2)]
+)
+def test_device_pair_prefilter_gives_the_host_pairs_in_order(box, n, shift, cos_theta):
+    """The float32 device pre-filter (several row blocks at 2,100 points, a cloud far from the origin, a
+    negative cone) keeps every pair of the exact test: the very pairs of the float64 host path, in order."""
+    rng = np.random.default_rng(n)
+    points, normals = box
+    index = rng.integers(0, len(points), n)
+    jitter = rng.normal(0.0, 0.002, (n, 3))  # float64 points, not float32-representable
+    cloud = points[index] + jitter + shift
+    tilted = normals[index] + rng.normal(0.0, 0.2, (n, 3))
+    tilted /= np.linalg.norm(tilted, axis=1, keepdims=True)
+    host = antipodal_pairs(cloud, tilted, cos_theta, 0.085, prefilter="host")
+    device = antipodal_pairs(cloud, tilted, cos_theta, 0.085, prefilter="device")
+    assert len(host) > 50
+    assert np.array_equal(device, host)
+    with pytest.raises(ValueError, match="valid choices: device, host"):
+        antipodal_pairs(cloud, tilted, cos_theta, 0.085, prefilter="gpu")
 
 
 def test_sampled_grasps_are_antipodal_collision_free_and_seeded(box):
