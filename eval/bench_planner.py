@@ -44,6 +44,9 @@ class Args:
     """Feasibility mode of the planner: lazy or eager."""
     pipeline: bool = True
     """Draw the next iteration while the host searches (PlannerConfig.pipeline; --no-pipeline: sequential)."""
+    pipeline_depth: int = 2
+    """Iterations the pipeline draws ahead (PlannerConfig.pipeline_depth; 2: sampling and scoring in a worker
+    thread each)."""
     seed: int = 0
     quick: bool = False
     """Small sizes for a smoke run (1 object, 3 iterations, 100 grasps, M = 8)."""
@@ -108,6 +111,7 @@ def main(args: Args) -> None:
         motion_planning=args.motion,
         feasibility=args.feasibility,
         pipeline=args.pipeline,
+        pipeline_depth=args.pipeline_depth,
         early_stop=args.early_stop,
     )
     names = [args.categories[i % len(args.categories)] for i in range(args.objects)]

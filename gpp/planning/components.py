@@ -38,10 +38,12 @@ from gpp.robot.collision import CollisionConfig, make_obstacles
 from gpp.robot.feasibility import feasibility_matrix
 from gpp.robot.kinematics import HOME_Q
 
+_KEY_DATA = jax.jit(jax.random.key_data)  # one fast-path call instead of an eager unwrap
+
 
 def _seed(key: jax.Array) -> np.ndarray:
     """A numpy seed from a jax key (the host samplers take np Generators)."""
-    return np.asarray(jax.random.key_data(key)).astype(np.uint64).reshape(-1)
+    return np.asarray(_KEY_DATA(key)).astype(np.uint64).reshape(-1)
 
 
 class _IdentityCache:

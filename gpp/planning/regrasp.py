@@ -13,6 +13,7 @@ Frames: an object's cloud arrives in the world frame with the frame `world_from_
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -215,9 +216,15 @@ class PlannerConfig:
     # plans are the ones of the sequential loop, tested); a draw made for an object that then stops early is
     # discarded. False: the sequential loop.
     pipeline: bool = True
+    # ours: how many iterations ahead the pipeline draws. 1: one worker samples and scores the next
+    # iteration; 2 (default): sampling and scoring in a worker each, two iterations ahead, so that iteration
+    # i + 2's sampling overlaps i + 1's scoring (same plans, tested; a draw more may be discarded when an
+    # object stops early). On the 2-core CPU it takes the car's mc+gq plan from 2.1-2.6 s to 1.8-1.9 s
+    # (docs/planning.md, twenty-seventh session).
+    pipeline_depth: int = 2
 
     def __post_init__(self) -> None:
-        for name in ("iterations", "grasps_per_iteration", "max_depth"):
+        for name in ("iterations", "grasps_per_iteration", "max_depth", "pipeline_depth"):
             if getattr(self, name) < 1:
                 raise GppError(f"PlannerConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.temporary_places_per_iteration < 0:
@@ -500,6 +507,13 @@ def host_key(key: jax.Array) -> jax.Array:
     return jax.device_put(key, cpu)
 
 
+@functools.partial(jax.jit, static_argnames=("n",))
+def split_keys(key: jax.Array, n: int) -> tuple[jax.Array, ...]:
+    """`jax.random.split(key, n)` as a tuple of n keys (the same keys), in one jitted call: the eager split
+    and the indexing of its rows are a dispatch each (~0.3 ms apiece on the H100 machine's host)."""
+    return tuple(jax.random.split(key, n))
+
+
 def plan_regrasp(
     objects: Sequence[ObjectToPlan],
     goals: Sequence[GoalLike | tuple],
@@ -573,13 +587,24 @@ def plan_regrasp(
     def keys_of(iteration: int) -> jax.Array:
         nonlocal key
         while len(object_keys) <= iteration:
-            key, iteration_key = jax.random.split(key)
-            object_keys.append(jax.random.split(iteration_key, len(graphs)))
+            key, iteration_key = split_keys(key, 2)
+            object_keys.append(split_keys(iteration_key, len(graphs)))
         return object_keys[iteration]
 
-    # the pipeline's worker: one thread, so each object's draws run in iteration order
-    worker = ThreadPoolExecutor(1, "gpp-draw") if config.pipeline and n_iter > 2 else None
-    pending: dict[int, Future] = {}  # object position -> the draw of its next iteration
+    # the pipeline's workers: one thread per stage, so each object's draws run in iteration order
+    pipelined = config.pipeline and n_iter > 2
+    worker = ThreadPoolExecutor(1, "gpp-draw") if pipelined else None
+    scorer = ThreadPoolExecutor(1, "gpp-score") if pipelined and config.pipeline_depth > 1 else None
+    # object position -> iteration -> (the future draw, its sampling future when the stages are apart)
+    pending: dict[int, dict[int, tuple[Future, Future | None]]] = {p: {} for p in range(len(graphs))}
+
+    def submit(og: _ObjectGraph, position: int, iteration: int) -> tuple[Future, Future | None]:
+        key = keys_of(iteration)[position]
+        if scorer is None:
+            return worker.submit(_draw, og, key, components, config), None  # type: ignore[union-attr]
+        sampled = worker.submit(_sample_draw, og, key, components, config)  # type: ignore[union-attr]
+        return scorer.submit(lambda: _score_draw(og, sampled.result(), components, config)), sampled
+
     try:
         for iteration in range(n_iter):
             if all(og.done for og in graphs):
@@ -587,17 +612,18 @@ def plan_regrasp(
             for position, og in enumerate(graphs):
                 if og.done:
                     continue
-                future = pending.pop(position, None)
-                if future is not None:
-                    draw = future.result()
+                ahead = pending[position].pop(iteration, None)
+                if ahead is not None:
+                    draw = ahead[0].result()
                 else:
                     draw = _draw(og, keys_of(iteration)[position], components, config)
                 _grow(og, draw, components, config, stats)
                 og.iterations = iteration + 1
-                if worker is not None and 1 <= iteration < n_iter - 1:
-                    pending[position] = worker.submit(
-                        _draw, og, keys_of(iteration + 1)[position], components, config
-                    )
+                if worker is not None and iteration >= 1:
+                    last = min(iteration + config.pipeline_depth, n_iter - 1)
+                    for later in range(iteration + 1, last + 1):
+                        if later not in pending[position]:
+                            pending[position][later] = submit(og, position, later)
                 result = _resolve(og, components, config, stats)
                 og.result = result
                 start = time.perf_counter()
@@ -610,10 +636,14 @@ def plan_regrasp(
             if progress is not None:
                 progress(iteration + 1, n_iter)
     finally:
-        for future in pending.values():  # draws for objects that stopped: not used
-            future.cancel()
-        if worker is not None:
-            worker.shutdown(wait=True)
+        for futures in pending.values():  # draws for objects that stopped: not used
+            for draw_future, sampling_future in futures.values():
+                draw_future.cancel()
+                if sampling_future is not None:
+                    sampling_future.cancel()
+        for pool in (worker, scorer):
+            if pool is not None:
+                pool.shutdown(wait=True)
 
     # Best plan first; motion-plan it, forbidding failed segments and re-searching (Section IV-B).
     reason = "no regrasp plan within the iteration budget"
@@ -795,11 +825,21 @@ class _Draw(NamedTuple):
     scoring_s: float
 
 
-def _draw(og: _ObjectGraph, key: jax.Array, components: Components, config: PlannerConfig) -> _Draw:
-    """Sample and score one iteration's grasps and temporary places (one batched call each). Reads only the
-    object's cloud and start placement, so it can run in the pipeline's worker while the host searches."""
+class _Sampled(NamedTuple):
+    """One iteration's drawn rows and columns for one object, before scoring (`_sample_draw`)."""
+
+    obj_from_hand: np.ndarray  # (n_g, 4, 4); identity where not valid
+    grasp_ok: np.ndarray  # (n_g,) bool
+    places: np.ndarray  # (n_t, 4, 4) world_from_obj; the start placement where not valid
+    place_ok: np.ndarray  # (n_t,) bool
+    score_key: jax.Array
+    sampling_s: float
+
+
+def _sample_draw(og: _ObjectGraph, key: jax.Array, components: Components, config: PlannerConfig) -> _Sampled:
+    """Sample one iteration's grasps and temporary places (the first half of `_draw`)."""
     n_g, n_t = config.grasps_per_iteration, config.temporary_places_per_iteration
-    grasp_key, place_key, score_key = jax.random.split(key, 3)
+    grasp_key, place_key, score_key = split_keys(key, 3)
     (obj_from_hand, grasp_ok), sampling_s = _blocked(components.sample_grasps, grasp_key, og.cloud, n_g)
     grasp_ok = np.asarray(grasp_ok, dtype=bool).reshape(n_g)
     obj_from_hand = np.asarray(obj_from_hand, dtype=np.float64).reshape(n_g, 4, 4)
@@ -811,19 +851,42 @@ def _draw(og: _ObjectGraph, key: jax.Array, components: Components, config: Plan
         place_ok = np.asarray(place_ok, dtype=bool).reshape(n_t)
         places = np.asarray(places, dtype=np.float64).reshape(n_t, 4, 4)
         places = np.where(place_ok[:, None, None], places, og.column_poses[0])
+    return _Sampled(obj_from_hand, grasp_ok, places, place_ok, score_key, sampling_s)
+
+
+def _score_draw(og: _ObjectGraph, sampled: _Sampled, components: Components, config: PlannerConfig) -> _Draw:
+    """Score one iteration's sampled grasps and places (one batched call; the second half of `_draw`)."""
+    n_g = config.grasps_per_iteration
     # a scorer that says it scores rows independently (`rows_independent`: the same cost bit for bit whatever
     # rows are beside it) gets only the valid rows (ours), padded with identities to the smallest of
     # `score_row_buckets`: the sampler often returns fewer grasps than asked (a mug: 15 % of its rows), and
     # the invalid rows' costs are discarded anyway; other scorers get all n_g rows, as before
     compact = getattr(components.score, "rows_independent", False)
-    valid = np.flatnonzero(grasp_ok) if compact else np.arange(n_g)
+    valid = np.flatnonzero(sampled.grasp_ok) if compact else np.arange(n_g)
     size = next(b for b in score_row_buckets(n_g) if b >= len(valid))
     rows = np.tile(np.eye(4), (size, 1, 1))
-    rows[: len(valid)] = obj_from_hand[valid]
-    (row_cost, place_cost), scoring_s = _blocked(components.score, score_key, og.cloud, rows, places)
+    rows[: len(valid)] = sampled.obj_from_hand[valid]
+    (row_cost, place_cost), scoring_s = _blocked(
+        components.score, sampled.score_key, og.cloud, rows, sampled.places
+    )
     grasp_cost = np.zeros(n_g)
     grasp_cost[valid] = np.asarray(row_cost, dtype=np.float64).reshape(size)[: len(valid)]
-    return _Draw(obj_from_hand, grasp_ok, places, place_ok, grasp_cost, place_cost, sampling_s, scoring_s)
+    return _Draw(
+        sampled.obj_from_hand,
+        sampled.grasp_ok,
+        sampled.places,
+        sampled.place_ok,
+        grasp_cost,
+        place_cost,
+        sampled.sampling_s,
+        scoring_s,
+    )
+
+
+def _draw(og: _ObjectGraph, key: jax.Array, components: Components, config: PlannerConfig) -> _Draw:
+    """Sample and score one iteration's grasps and temporary places (one batched call each). Reads only the
+    object's cloud and start placement, so it can run in the pipeline's workers while the host searches."""
+    return _score_draw(og, _sample_draw(og, key, components, config), components, config)
 
 
 def score_row_buckets(n: int) -> tuple[int, ...]:

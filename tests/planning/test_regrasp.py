@@ -258,31 +258,37 @@ def test_the_pipeline_gives_the_plans_of_the_sequential_loop():
         (upright_at(-0.3, 0.2), 1.0, 2),
     ]
     config = dataclasses.replace(SMALL, iterations=6, grasps_per_iteration=24)
+    runs = {"sequential": (False, 1), "depth 1": (True, 1), "depth 2": (True, 2)}
     for cost in ("mc", "step"):
         plans, calls = {}, {}
-        for pipeline in (False, True):
-            components, calls[pipeline] = stateful(make_components(cost, grasp_prob=prob, step=1e-3))
-            plans[pipeline] = plan_regrasp(
+        for name, (pipeline, depth) in runs.items():
+            components, calls[name] = stateful(make_components(cost, grasp_prob=prob, step=1e-3))
+            plans[name] = plan_regrasp(
                 boxes,
                 goals,
                 np.zeros((0, 3)),
                 components,
-                dataclasses.replace(config, pipeline=pipeline),
+                dataclasses.replace(config, pipeline=pipeline, pipeline_depth=depth),
                 key=5,
             )
-        sequential, pipelined = plans[False], plans[True]
-        assert sequential.found and pipelined.found
-        assert pipelined.cost == sequential.cost
-        assert pipelined.object_index == sequential.object_index
-        assert pipelined.diagnostics.iterations == sequential.diagnostics.iterations
-        assert [s.grasp_index for s in pipelined.steps] == [s.grasp_index for s in sequential.steps]
-        assert [s.column_index for s in pipelined.steps] == [s.column_index for s in sequential.steps]
-        for a, b in zip(pipelined.steps, sequential.steps, strict=True):
-            np.testing.assert_array_equal(a.world_from_hand, b.world_from_hand)
-        # the pipeline may draw one iteration ahead for an object that then stopped, never more (the
-        # objects' first calls come in object order in both runs)
-        extra = np.array(list(calls[True].values())) - np.array(list(calls[False].values()))
-        assert set(extra.tolist()) <= {0, 1}
+        sequential = plans["sequential"]
+        assert sequential.found
+        for name, (_, depth) in runs.items():
+            pipelined = plans[name]
+            assert pipelined.found
+            assert pipelined.cost == sequential.cost
+            assert pipelined.object_index == sequential.object_index
+            assert pipelined.diagnostics.iterations == sequential.diagnostics.iterations
+            assert [s.grasp_index for s in pipelined.steps] == [s.grasp_index for s in sequential.steps]
+            assert [s.column_index for s in pipelined.steps] == [s.column_index for s in sequential.steps]
+            for a, b in zip(pipelined.steps, sequential.steps, strict=True):
+                np.testing.assert_array_equal(a.world_from_hand, b.world_from_hand)
+            # the pipeline may draw up to `depth` iterations ahead for an object that then stopped, never
+            # more (the objects' first calls come in object order in every run)
+            extra = np.array(list(calls[name].values())) - np.array(list(calls["sequential"].values()))
+            assert set(extra.tolist()) <= set(range(depth + 1))
+    with pytest.raises(GppError, match="pipeline_depth"):
+        dataclasses.replace(config, pipeline_depth=0)
 
 
 def test_uncertain_completed_points_can_be_left_out_of_the_obstacles():
