@@ -6,7 +6,8 @@ samples, the canonical task's goal. Prints a table and writes JSON.
 
     python eval/bench_planner.py --out bench_planner.json          # CPU, reference sizes
     python eval/bench_planner.py --quick --out /tmp/bench_planner.json
-    JAX_PLATFORMS=cuda python eval/bench_planner.py --out bench_planner_gpu.json   # on the GPU machine
+    python eval/bench_planner.py --out bench_planner_gpu.json   # on the GPU machine (JAX_PLATFORMS unset:
+                                                                 # the planner's keys stay on the CPU backend)
 """
 
 from __future__ import annotations
