@@ -153,8 +153,9 @@ def _candidates_device(points: np.ndarray, normals: np.ndarray, cos_theta: float
     block = max(1, min(size, _PREFILTER_ENTRIES // size))
     args = (cos_theta * cos_theta, max_width * max_width, 1e-4 * scale, 1e-4 * scale * scale)
     args = tuple(np.float32(a) for a in args)
-    masks = [
-        _device_prefilter(
+    rows, cols = [], []
+    for start in range(0, n, block):  # size and block are powers of two: every block is full
+        mask = _device_prefilter(
             padded[start : start + block],
             padded_normals[start : start + block],
             ok[start : start + block],
@@ -164,10 +165,10 @@ def _candidates_device(points: np.ndarray, normals: np.ndarray, cos_theta: float
             *args,
             cone=cos_theta >= 0.0,
         )
-        for start in range(0, size, block)  # size and block are powers of two: every block is full
-    ]
-    i, j = np.nonzero(np.concatenate([np.asarray(m) for m in masks])[:n, :n])
-    return i, j
+        i, j = np.nonzero(np.asarray(mask))  # padded entries are never kept (ok, row_ok)
+        rows.append(i + start)
+        cols.append(j)
+    return np.concatenate(rows), np.concatenate(cols)
 
 
 def _candidates_host(points: np.ndarray, normals: np.ndarray, cos_theta: float, max_width: float, chunk: int):

@@ -418,7 +418,6 @@ def sampler_rejections(
     """Per object: `gpp.geometry.grasps.rejection_counts` of the default sampler on its object-frame cloud,
     on all antipodal pairs and on the pairs left after dropping the blocked ones (what the sampler draws
     from), `n_candidates` candidates each."""
-
     rows = []
     for name, obj in zip(names, objects, strict=True):
         cloud = obj.in_object_frame()

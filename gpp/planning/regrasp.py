@@ -495,9 +495,9 @@ def host_key(key: jax.Array) -> jax.Array:
     """`key` on the host's CPU device (unchanged where JAX has no CPU backend, e.g. JAX_PLATFORMS=cuda).
 
     Ours, for speed: the planner splits and indexes its keys a few times per iteration and turns them into
-    the host samplers' NumPy seeds; on an accelerator each of those is a dispatch and the seeds a transfer
-    that waits for it (about 2 ms per iteration on the H100). Threefry gives the same bits on every backend,
-    so the draws, and the plans, are unchanged. A scorer that passes a key into an accelerator computation
+    the host samplers' NumPy seeds; on an accelerator each of those is a device dispatch and each seed a
+    transfer that waits for it (docs/planning.md, twenty-seventh session). Threefry gives the same bits on
+    every backend, so the draws, and the plans, are unchanged. A scorer that passes a key into an accelerator computation
     must not hand it over committed to the CPU (`gpp.costs.scoring.uncommitted_key`).
     """
     try:
@@ -510,7 +510,8 @@ def host_key(key: jax.Array) -> jax.Array:
 @functools.partial(jax.jit, static_argnames=("n",))
 def split_keys(key: jax.Array, n: int) -> tuple[jax.Array, ...]:
     """`jax.random.split(key, n)` as a tuple of n keys (the same keys), in one jitted call: the eager split
-    and the indexing of its rows are a dispatch each (~0.3 ms apiece on the H100 machine's host)."""
+    and the indexing of its rows are a dispatch each (on the 2-core CPU a split takes 34 us eager, 14 us
+    jitted)."""
     return tuple(jax.random.split(key, n))
 
 
