@@ -497,8 +497,8 @@ def host_key(key: jax.Array) -> jax.Array:
     Ours, for speed: the planner splits and indexes its keys a few times per iteration and turns them into
     the host samplers' NumPy seeds; on an accelerator each of those is a device dispatch and each seed a
     transfer that waits for it (docs/planning.md, twenty-seventh session). Threefry gives the same bits on
-    every backend, so the draws, and the plans, are unchanged. A scorer that passes a key into an accelerator computation
-    must not hand it over committed to the CPU (`gpp.costs.scoring.uncommitted_key`).
+    every backend, so the draws, and the plans, are unchanged. A scorer that passes a key into an accelerator
+    computation must not hand it over committed to the CPU (`gpp.costs.scoring.uncommitted_key`).
     """
     try:
         cpu = jax.devices("cpu")[0]
