@@ -35,6 +35,12 @@ from gpp.geometry.gripper import GripperConfig
 PAIR_PREFILTERS = ("device", "host")  # where `antipodal_pairs` runs its conservative pre-filter
 
 
+def _check_prefilter(name: str) -> None:
+    """ValueError naming the valid choices unless `name` is one of PAIR_PREFILTERS."""
+    if name not in PAIR_PREFILTERS:
+        raise ValueError(f"unknown pair_prefilter {name!r}; valid choices: {', '.join(PAIR_PREFILTERS)}")
+
+
 @dataclasses.dataclass(frozen=True)
 class SamplerGripper(GripperConfig):
     """The gripper as the grasp sampler's collision check sees it: finger and palm boxes grown by
@@ -83,10 +89,7 @@ class GraspSamplerConfig:
             raise ValueError(f"collision_margin must be >= 0, got {self.collision_margin}")
         if self.max_candidates_per_grasp <= 0.0:
             raise ValueError(f"max_candidates_per_grasp must be > 0, got {self.max_candidates_per_grasp}")
-        if self.pair_prefilter not in PAIR_PREFILTERS:
-            raise ValueError(
-                f"unknown pair_prefilter {self.pair_prefilter!r}; valid choices: {', '.join(PAIR_PREFILTERS)}"
-            )
+        _check_prefilter(self.pair_prefilter)
         gripper = self.antipodal.gripper
         base = {f.name: getattr(gripper, f.name) for f in dataclasses.fields(GripperConfig)}
         wanted = SamplerGripper(**base, collision_margin=self.collision_margin)
@@ -216,8 +219,7 @@ def antipodal_pairs(
     reference; 3.7x faster than the direct test on the benchmark objects). Both give the same pairs (tested);
     on the idle 2-core CPU the device pre-filter takes 6 ms against the host's 30 ms for 1,024 points.
     """
-    if prefilter not in PAIR_PREFILTERS:
-        raise ValueError(f"unknown pair prefilter {prefilter!r}; valid choices: {', '.join(PAIR_PREFILTERS)}")
+    _check_prefilter(prefilter)
     points = np.asarray(points, np.float64)
     normals = np.asarray(normals, np.float64)
     if not len(points):
