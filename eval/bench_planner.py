@@ -58,8 +58,9 @@ class Args:
     sp` uses), narrow or narrow_hm (those shipped weight sets, `gpp eval --sp-weights narrow`), a folder of
     one's own (as `gpp eval --sp-weights DIR`) or standin (cheap sigmoid stand-ins, the benchmark's sp
     before the networks shipped)."""
-    sp_dtype: str = "float32"
-    """Compute dtype of the shipped SP networks: float32 or bfloat16 (float32 accumulation)."""
+    sp_dtype: str = "auto"
+    """Compute dtype of the shipped SP networks: auto (what `gpp eval` uses: bfloat16 on a CPU with
+    bfloat16 units, else float32), float32 or bfloat16 (float32 accumulation)."""
     early_stop: bool = True
     """Algorithm 1's early stop (off: every object runs all iterations, the worst case per object)."""
     heuristic_repeats: int = 20
@@ -81,6 +82,7 @@ def main(args: Args) -> None:
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
     from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER
+    from gpp.perception.success import resolve_compute_dtype
     from gpp.planning.benchmark import (
         benchmark_object,
         heuristic_timing,
@@ -101,6 +103,7 @@ def main(args: Args) -> None:
     except ValueError as error:
         raise SystemExit(f"error: --pair-prefilter: {error}") from None
     sp = sp_for_benchmark(args.sp, args.sp_dtype) if "sp" in args.costs else None
+    sp_dtype = resolve_compute_dtype(args.sp_dtype)  # what "auto" means on this machine
     objects = [
         benchmark_object(args.categories[i % len(args.categories)], 1000 + i, args.seed)
         for i in range(args.objects)
@@ -136,6 +139,7 @@ def main(args: Args) -> None:
             "machine": platform.platform(),
             "processor": platform.processor(),
             "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()},
+            "sp_compute_dtype": sp_dtype,
             "wall_s": time.perf_counter() - began,
             "finished": finished,  # False: a run cut short wrote the costs it had finished
             "rows": rows,
@@ -191,7 +195,7 @@ def main(args: Args) -> None:
             return float(np.median([r[key] for r in rs]))
 
         table.add_row(
-            (f"sp ({args.sp}, {args.sp_dtype})" if args.sp != "standin" else "sp (standin)")
+            (f"sp ({args.sp}, {sp_dtype})" if args.sp != "standin" else "sp (standin)")
             if row["cost"] == "sp"
             else row["cost"],
             f"{sum(r['found'] for r in jitted)}/{len(jitted)}",

@@ -54,9 +54,10 @@ class Args:
     obstacle_min_certainty: float = 0.0
     """Leave other objects' completed points with completion certainty below this out of the planner's
     obstacles (ours; 0: every point is an obstacle, the reference rule)."""
-    sp_dtype: str = "float32"
-    """Compute dtype of the sp cost's networks: float32, or bfloat16 (products in bfloat16 with float32
-    accumulation: several times faster on CPUs with AMX and on GPUs, probabilities within about 1e-3)."""
+    sp_dtype: str = "auto"
+    """Compute dtype of the sp cost's networks: auto (bfloat16 on a CPU with bfloat16 units such as AMX,
+    float32 elsewhere, which GPUs compute in TF32), float32, or bfloat16 (products in bfloat16 with float32
+    accumulation: several times faster on CPUs with AMX, probabilities within about 1e-3)."""
     sp_weights: str = "default"
     """The sp cost's networks: a shipped weight set, default (the reference widths), narrow (ours: a PCN
     encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU) or

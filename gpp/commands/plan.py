@@ -31,7 +31,7 @@ class Args:
     goal: str
     """Goal pose "x y z qw qx qy qz" of the model frame in the world [m]."""
     cost: str = "step"
-    """Regrasp cost preset: none, step, gq, mc, mc+gq, cu (sp needs trained success predictors)."""
+    """Regrasp cost preset: none, step, gq, mc, mc+gq, cu, sp (the shipped success networks, --sp-weights)."""
     seed: int = 0
     """Seed of the grasp/place samplers and the MC shape samples."""
     out: Path = Path("plan.json")
@@ -50,6 +50,12 @@ class Args:
     """Motion-plan every segment of the plan (OMPL); --no-motion skips it."""
     packing_box: bool = False
     """The packing task's box is in the scene (collision checks include it)."""
+    sp_weights: str = "default"
+    """The sp cost's networks: a shipped weight set (default, narrow, narrow_hm) or a folder of one's own
+    (as `gpp eval --sp-weights`)."""
+    sp_dtype: str = "auto"
+    """Compute dtype of the sp cost's networks: auto (bfloat16 on a CPU with bfloat16 units, else float32),
+    float32 or bfloat16."""
 
 
 def parse_pose(text: str, name: str) -> np.ndarray:
@@ -75,8 +81,11 @@ def run(args: Args) -> int:
     from gpp.costs.presets import get_preset
 
     preset = get_preset(args.cost)  # unknown names -> GppError listing the valid ones
-    if preset.needs_sp:
-        raise GppError("the 'sp' cost needs trained success predictors, which `gpp plan` does not load yet")
+    sp = None
+    if preset.needs_sp:  # a missing weights file, unknown set or dtype -> GppError naming the choices
+        from gpp.perception.success import sp_models
+
+        sp = sp_models(compute_dtype=args.sp_dtype, weights=args.sp_weights)
 
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
@@ -112,7 +121,7 @@ def run(args: Args) -> int:
         plan = None
     else:
         components = default_components(
-            preset, ComponentOptions(motion_planning=args.motion, packing_box=args.packing_box)
+            preset, ComponentOptions(motion_planning=args.motion, packing_box=args.packing_box), sp=sp
         )
         columns = [TextColumn("regrasp planning"), BarColumn(), TextColumn("{task.completed}/{task.total}")]
         with Progress(*columns, TimeElapsedColumn(), TimeRemainingColumn(), transient=True) as progress:

@@ -89,9 +89,11 @@ class EpisodeConfig:
     # PlannerConfig.obstacle_min_certainty: other objects' completed points less certain than this are not
     # obstacles (ours; 0 = every point, DESIGN.md's rule)
     obstacle_min_certainty: float = 0.0
-    # the "sp" cost's networks compute in this dtype (gpp.perception.success.COMPUTE_DTYPES; bfloat16:
-    # bfloat16 products with float32 accumulation, several times faster on CPUs with AMX and on GPUs)
-    sp_dtype: str = "float32"
+    # the "sp" cost's networks compute in this dtype (gpp.perception.success.SP_DTYPE_CHOICES; bfloat16:
+    # bfloat16 products with float32 accumulation, several times faster on CPUs with AMX and on GPUs; "auto"
+    # (since the twenty-eighth session): bfloat16 on a CPU with bfloat16 units, else float32,
+    # `resolve_compute_dtype`). Keyed by the dtype it resolves to, and only for the sp cost
+    sp_dtype: str = "auto"
     # the "sp" cost's networks: a shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the
     # reference widths; "narrow", ours: 16x fewer operations per grasp point; "narrow_hm", the same widths
     # trained on the height-map segmenter's perception) or a folder of one's own
@@ -127,10 +129,10 @@ class EpisodeConfig:
             raise GppError(f"grasp_collision_margin must be >= 0, got {self.grasp_collision_margin}")
         if not 0.0 <= self.obstacle_min_certainty <= 1.0:
             raise GppError(f"obstacle_min_certainty must be in [0, 1], got {self.obstacle_min_certainty}")
-        from gpp.perception.success import COMPUTE_DTYPES, SP_WEIGHT_SETS, sp_weight_paths
+        from gpp.perception.success import SP_DTYPE_CHOICES, SP_WEIGHT_SETS, sp_weight_paths
 
-        if self.sp_dtype not in COMPUTE_DTYPES:
-            raise unknown_name("SP compute dtype", self.sp_dtype, COMPUTE_DTYPES)
+        if self.sp_dtype not in SP_DTYPE_CHOICES:
+            raise unknown_name("SP compute dtype", self.sp_dtype, SP_DTYPE_CHOICES)
         if self.sp_weights not in SP_WEIGHT_SETS:
             sp_weight_paths(self.task, self.sp_weights)  # a folder of one's own, or GppError naming the sets
         if self.cloud_points < 16:
@@ -147,6 +149,14 @@ class EpisodeConfig:
         for name in _KEYED_ONLY_WHEN_SET:  # fields added later: older results files keep resuming
             if out[name] == _DEFAULTS[name]:
                 out.pop(name)
+        # the sp networks' dtype by what it computes in: "auto" on a CPU with bfloat16 units continues the
+        # episodes of an explicit bfloat16 run, and float32 those of the float32 default before "auto"
+        out.pop("sp_dtype", None)
+        if self.cost == "sp":
+            from gpp.perception.success import resolve_compute_dtype
+
+            if (dtype := resolve_compute_dtype(self.sp_dtype)) != "float32":
+                out["sp_dtype"] = dtype
         out["split"] = f"objects:{self.objects_dir}" if self.objects_dir is not None else self.split
         out.pop("objects_dir")
         # the networks by what they are: a new default set (or a folder retrained in place) starts its own

@@ -39,6 +39,10 @@ PLACE_POINTS = 1024  # DESIGN.md "SP networks"
 MIN_GRASP_POINTS = 8
 FORMAT_VERSION = 1
 COMPUTE_DTYPES = ("float32", "bfloat16")
+# What the planner's sp cost may be asked for: a compute dtype, or "auto" (`resolve_compute_dtype`)
+SP_DTYPE_CHOICES = ("auto", *COMPUTE_DTYPES)
+# /proc/cpuinfo flags of x86 CPUs that multiply bfloat16 in hardware (AMX tiles, AVX512-BF16 dot products)
+BF16_CPU_FLAGS = ("amx_bf16", "avx512_bf16")
 # What a network predicts (ours; the SP dataset's label it was trained on). "judge": the ground-truth judge of
 # its kind, the dataset's <kind>_label (grasp: the simulator's grasp judge,
 # `gpp.geometry.judges.judge_grasps`: exactly one true object in the closing region, no hand contact,
@@ -144,7 +148,9 @@ class SuccessNet(nnx.Module):
         )
 
     def __call__(self, points: jax.Array) -> jax.Array:
-        return self.head(self.encoder(points / jnp.asarray(self.units, points.dtype)))[0]
+        """points (..., N, input_features) -> (...) logits: leading axes batch the clouds (one matrix
+        product per layer over all their points, not a vmap of per-cloud products)."""
+        return self.head(self.encoder(points / jnp.asarray(self.units, points.dtype)))[..., 0]
 
 
 @struct.dataclass
@@ -168,6 +174,40 @@ def with_compute_dtype(params: SuccessParams, compute_dtype: str) -> SuccessPara
     config = dataclasses.replace(params.config, compute_dtype=compute_dtype)
     graphdef, _ = nnx.split(nnx.eval_shape(lambda: SuccessNet(config, rngs=nnx.Rngs(0))))
     return SuccessParams(state=params.state, graphdef=graphdef, config=config)
+
+
+def cpu_has_bf16_units(cpuinfo: str | Path = "/proc/cpuinfo") -> bool:
+    """Whether this CPU multiplies bfloat16 in hardware (a flag of BF16_CPU_FLAGS in cpuinfo's first
+    "flags" line; False where the file is missing, e.g. not Linux)."""
+    try:
+        text = Path(cpuinfo).read_text()
+    except OSError:
+        return False
+    for line in text.splitlines():
+        if line.startswith("flags"):
+            return any(flag in line.split(":", 1)[-1].split() for flag in BF16_CPU_FLAGS)
+    return False
+
+
+def resolve_compute_dtype(
+    name: str, backend: str | None = None, cpuinfo: str | Path = "/proc/cpuinfo"
+) -> str:
+    """A name of SP_DTYPE_CHOICES as the compute dtype it stands for on this machine.
+
+    "auto" (ours, the planner's default): the reduced-precision matrix units the hardware has, as
+    accelerators use them by default. On a GPU that is "float32", whose products XLA's default precision
+    already computes in TF32 (10-bit mantissas) on Ampere and later; on a CPU with bfloat16 units
+    (`cpu_has_bf16_units`) "bfloat16" (8-bit mantissas, float32 accumulation; on the 2-core AMX CPU the
+    shipped grasp network runs about 3x faster); "float32" elsewhere, where bfloat16 would be emulated.
+    Probabilities move by about 1e-3 (docs/planning.md). backend: default `jax.default_backend()`;
+    cpuinfo: where the CPU's flags are read.
+    """
+    if name not in SP_DTYPE_CHOICES:
+        raise unknown_name("SP compute dtype", name, SP_DTYPE_CHOICES)
+    if name != "auto":
+        return name
+    backend = jax.default_backend() if backend is None else backend
+    return "bfloat16" if backend == "cpu" and cpu_has_bf16_units(cpuinfo) else "float32"
 
 
 # ------------------------------------------------------------------------------------------- encodings
@@ -232,13 +272,17 @@ def success_probability(params: SuccessParams, points: jax.Array) -> jax.Array:
 
 
 def predict(params: SuccessParams, inputs: jax.Array) -> jax.Array:
-    """Batched inference, the SP cost slot's predictor: (B, N, 3) inputs -> (B,) probabilities."""
-    return jax.vmap(success_probability, in_axes=(None, 0))(params, inputs)
+    """Batched inference, the SP cost slot's predictor: (B, N, 3) inputs -> (B,) probabilities (those of
+    `success_probability` on each input)."""
+    p = jax.nn.sigmoid(predict_logits(params, inputs) / params.config.temperature)
+    if params.config.min_points > 0:
+        p = jnp.where(jax.vmap(distinct_rows)(inputs) >= params.config.min_points, p, 0.0)
+    return p
 
 
 def predict_logits(params: SuccessParams, inputs: jax.Array) -> jax.Array:
     """(B, N, 3) -> (B,) raw logits (calibration and evaluation)."""
-    return jax.vmap(success_logit, in_axes=(None, 0))(params, inputs)
+    return nnx.merge(params.graphdef, params.state)(inputs)
 
 
 _predict_jit = jax.jit(predict)
@@ -394,9 +438,10 @@ def sp_models(
 ):
     """The SP networks of `weights` (a shipped set of SP_WEIGHT_SETS or a folder: `sp_weight_paths`), or the
     given checkpoint directories, as the `sp` cost slot's gpp.costs.sp.SPModels (predict, params pairs),
-    computing in compute_dtype (`with_compute_dtype`)."""
+    computing in compute_dtype (`with_compute_dtype`; "auto": `resolve_compute_dtype`)."""
     from gpp.costs.sp import SPModels
 
+    compute_dtype = resolve_compute_dtype(compute_dtype)
     paths = sp_weight_paths(task, weights)
     grasp = load_success(grasp_path or paths["grasp"], "grasp")
     place = load_success(place_path or paths["place"], "place")

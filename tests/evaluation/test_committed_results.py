@@ -88,12 +88,18 @@ def test_committed_sp_column_is_keyed_by_its_command_with_the_current_grasp_inpu
     episodes, _ = complete_records(read_records(RESULTS / "packing_test1_sp_full_narrow.jsonl")[0])
     committed = episodes[0]["config"]
     assert committed["sp_grasp_input"] == SP_GRASP_INPUT
+    # float32: the column's dtype (the default before "auto"); bfloat16 would be a configuration of its own
     command = dict(task="packing", cost="sp", perception="full", split="test1", iterations=5)
     command.update(grasps_per_iteration=100, temporary_places_per_iteration=1, motion_planning=False)
+    command.update(sp_dtype="float32")
     narrow = EpisodeConfig(**command, segmenter_weights="dgcnn", sp_weights="narrow").results_config(0)
     narrow = _with_committed_completer(narrow)
     assert config_key(narrow) == config_key(committed)
     old_input = {k: v for k, v in narrow.items() if k != "sp_grasp_input"}
     assert config_key(old_input) != config_key(committed)
+    in_bfloat16 = EpisodeConfig(
+        **command | dict(sp_dtype="bfloat16"), segmenter_weights="dgcnn", sp_weights="narrow"
+    )
+    assert config_key(_with_committed_completer(in_bfloat16.results_config(0))) != config_key(committed)
     default_sp = EpisodeConfig(**command, segmenter_weights="dgcnn").results_config(0)
     assert config_key(_with_committed_completer(default_sp)) != config_key(committed)

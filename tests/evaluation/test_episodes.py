@@ -90,9 +90,16 @@ def test_results_config_names_the_configuration_and_seed():
     assert ep.EpisodeConfig(obstacle_min_certainty=0.5).planner_config().obstacle_min_certainty == 0.5
     with pytest.raises(GppError, match="obstacle_min_certainty"):
         ep.EpisodeConfig(obstacle_min_certainty=1.5)
-    assert "sp_dtype" not in key
-    assert ep.EpisodeConfig(sp_dtype="bfloat16").results_config(3)["sp_dtype"] == "bfloat16"
-    with pytest.raises(GppError, match="bfloat16, float32"):
+    # the sp networks' dtype: keyed for the sp cost only, by what it resolves to, and not when float32
+    assert "sp_dtype" not in key and "sp_dtype" not in ep.EpisodeConfig(sp_dtype="bfloat16").results_config(3)
+    sp_key = ep.EpisodeConfig(cost="sp", sp_dtype="bfloat16").results_config(3)
+    assert sp_key["sp_dtype"] == "bfloat16"
+    assert "sp_dtype" not in ep.EpisodeConfig(cost="sp", sp_dtype="float32").results_config(3)
+    from gpp.perception.success import resolve_compute_dtype
+
+    auto_key = ep.EpisodeConfig(cost="sp").results_config(3)
+    assert auto_key.get("sp_dtype", "float32") == resolve_compute_dtype("auto")
+    with pytest.raises(GppError, match="auto, bfloat16, float32"):
         ep.EpisodeConfig(sp_dtype="float16")
     assert "sp_weights" not in key
     assert ep.EpisodeConfig(sp_weights="narrow").results_config(3)["sp_weights"] == "narrow"

@@ -138,6 +138,61 @@ def test_batched_equals_unbatched():
     assert batched.shape == (5,)
 
 
+def _np_logits(params, inputs: np.ndarray) -> np.ndarray:
+    """NumPy float64 reference of SuccessNet, one cloud at a time, as the paper's PCN reads: every layer a
+    dense layer with its bias, the pooled feature concatenated to every point, then a max pool."""
+    weights = nnx.to_pure_dict(params.state)
+
+    def mlp(layers, x, last_linear=True):
+        for i in range(len(layers)):
+            x = x @ np.asarray(layers[i]["kernel"], np.float64) + np.asarray(layers[i]["bias"], np.float64)
+            if i < len(layers) - 1 or not last_linear:
+                x = np.maximum(x, 0.0)
+        return x
+
+    out = []
+    for cloud in np.asarray(inputs, np.float64):
+        local = mlp(weights["encoder"]["first"]["layers"], cloud / params.config.input_unit)
+        joined = np.concatenate([local, np.broadcast_to(local.max(axis=0), local.shape)], axis=1)
+        feature = mlp(weights["encoder"]["second"]["layers"], joined).max(axis=0)
+        out.append(mlp(weights["head"]["layers"], feature)[0])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("kind", ["grasp", "place"])
+def test_batched_network_matches_the_numpy_pcn_per_cloud(kind):
+    """The network runs a batch of clouds as one product per layer over all their points, the pooled
+    feature's share of the join once per cloud, the last bias after the max pool: the same logits as the
+    plain per-cloud PCN (float32 against float64), and the same in bfloat16 to its rounding."""
+    from gpp.perception.success import predict_logits, with_compute_dtype
+
+    params = init_success(SuccessConfig.for_kind(kind, num_points=48, **SMALL), seed=5)
+    inputs = np.random.default_rng(5).normal(0, 0.03, (7, 48, 3)).astype(np.float32)
+    reference = _np_logits(params, inputs)
+    np.testing.assert_allclose(jax.jit(predict_logits)(params, inputs), reference, rtol=1e-5, atol=1e-5)
+    fast = with_compute_dtype(params, "bfloat16")
+    approx = np.asarray(jax.jit(predict_logits)(fast, inputs))
+    assert not np.array_equal(approx, np.asarray(predict_logits(params, inputs)))
+    np.testing.assert_allclose(approx, reference, atol=0.02 * np.abs(reference).max())
+
+
+def test_auto_compute_dtype_is_bfloat16_only_on_a_cpu_with_bfloat16_units(tmp_path):
+    from gpp.perception import success
+
+    amx, plain = tmp_path / "amx", tmp_path / "plain"
+    amx.write_text("processor\t: 0\nflags\t\t: fpu sse avx2 avx512f amx_bf16 amx_tile\n")
+    plain.write_text("processor\t: 0\nflags\t\t: fpu sse avx2 avx512f avx512bw\n")
+    assert success.cpu_has_bf16_units(amx) and not success.cpu_has_bf16_units(plain)
+    assert not success.cpu_has_bf16_units(tmp_path / "missing")
+    for cpuinfo, cpu_dtype in ((amx, "bfloat16"), (plain, "float32")):
+        assert success.resolve_compute_dtype("auto", "cpu", cpuinfo) == cpu_dtype
+        assert success.resolve_compute_dtype("auto", "gpu", cpuinfo) == "float32"  # TF32 by XLA's default
+    assert success.resolve_compute_dtype("float32", backend="cpu") == "float32"
+    assert success.resolve_compute_dtype("bfloat16", backend="gpu") == "bfloat16"
+    with pytest.raises(GppError, match="auto, bfloat16, float32"):
+        success.resolve_compute_dtype("float16")
+
+
 def test_bfloat16_compute_keeps_the_parameters_and_the_predictions():
     from gpp.perception.success import with_compute_dtype
 

@@ -83,3 +83,24 @@ def test_standing_the_flat_box_on_an_end_needs_a_regrasp(tmp_path, flat_box):
     temporary = np.array(record["steps"][1]["object_pose"])
     assert abs(temporary[2, 1]) > 0.99  # the temporary place rests the box on a y face
     assert out.with_suffix(".png").stat().st_size > 0
+
+
+def test_the_sp_cost_plans_with_the_shipped_success_networks(tmp_path, flat_box):
+    """`gpp plan --cost sp` loads the shipped SP networks (a weight set it does not know is a user error
+    naming the sets) and prices the plan's grasp with them: a 2-step plan whose grasp term is > 0."""
+    with pytest.raises(GppError, match="valid SP weight sets"):
+        run(Args(mesh=flat_box, start="0.4 0 -0.08 1 0 0 0", goal="-0.39 0 -0.08 1 0 0 0", cost="sp",
+                 sp_weights="wide"))  # fmt: skip
+    with pytest.raises(GppError, match="valid SP compute dtypes"):
+        run(Args(mesh=flat_box, start="0.4 0 -0.08 1 0 0 0", goal="-0.39 0 -0.08 1 0 0 0", cost="sp",
+                 sp_dtype="float16"))  # fmt: skip
+    out = tmp_path / "plan.json"
+    args = Args(
+        mesh=flat_box, start="0.4 0 -0.08 1 0 0 0", goal="-0.39 0.05 -0.08 1 0 0 0", out=out, cost="sp",
+        iterations=2, grasps=50, places=1, motion=False, points=1024,
+    )  # fmt: skip
+    assert run(args) == 0
+    record = json.loads(out.read_text())
+    assert record["found"], record.get("reason")
+    assert record["cost_preset"] == "sp" and len(record["steps"]) == 2
+    assert record["cost_terms"]["grasp"] > 0.0
