@@ -22,7 +22,14 @@ import numpy as np
 import gpp  # noqa: F401  (process flags before jax)
 from gpp.errors import GppError
 from gpp.perception.checkpoint import WEIGHTS_DIR
-from gpp.perception.success import check_kinds, load_success, network_inputs, predict
+from gpp.perception.success import (
+    check_kinds,
+    load_success,
+    network_inputs,
+    predict,
+    resolve_compute_dtype,
+    with_compute_dtype,
+)
 from gpp.perception.success_data import generate_sp_datasets, load_sp_dataset
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_recipes import SPLITS, get_recipe
@@ -40,6 +47,9 @@ class Args:
     # score the grasp network against this label instead of its own (config.label): judge (the simulator's
     # grasp judge) or antipodal (the antipodal part alone), e.g. an antipodal-trained network on the judge's
     grasp_label: str | None = None
+    # compute dtype of the networks (auto, float32, bfloat16): "auto" scores them as the planner's sp cost
+    # does by default (bfloat16 on a CPU with bfloat16 units, `resolve_compute_dtype`)
+    compute_dtype: str = "float32"
 
 
 def _speed(params, inputs: np.ndarray, repeats: int = 3) -> dict:
@@ -75,7 +85,9 @@ def main(args: Args) -> int:
         recipe = get_recipe("full", shards=args.generate_shards)
         generate_sp_datasets([(args.data_dir / s, recipe.data_config(s)) for s in SPLITS], args.workers)
     check_kinds(args.networks)
+    dtype = resolve_compute_dtype(args.compute_dtype)  # unknown names -> GppError naming the choices
     models = {k: load_success(args.weights / f"sp_{k}" / "default", k) for k in args.networks}
+    models = {k: with_compute_dtype(params, dtype) for k, params in models.items()}
     if args.grasp_label is not None and "grasp" in models:
         grasp = models["grasp"]
         models["grasp"] = grasp.replace(config=dataclasses.replace(grasp.config, label=args.grasp_label))

@@ -55,3 +55,31 @@ def test_grasp_network_scored_on_its_own_label_or_the_named_one(tmp_path):
     assert want["antipodal"] != pytest.approx(want["judge"])
     with pytest.raises(GppError, match="valid SP networks"):
         script.main(script.Args(data_dir=tmp_path / "data", weights=tmp_path / "weights", networks=("hand",)))
+
+
+def test_the_networks_are_scored_in_the_named_compute_dtype(tmp_path):
+    """--compute-dtype bfloat16 scores the networks as the planner's sp cost does on a CPU with bfloat16
+    units: the same positives, AUROC within rounding; an unknown dtype is a user error naming the choices."""
+    script = load_eval_script("success_prediction")
+    rng = np.random.default_rng(9)
+    for split in ("test1", "test2"):
+        _dataset(tmp_path / "data" / split, rng, n=60)
+    save_success(
+        tmp_path / "weights" / "sp_grasp" / "default",
+        init_success(SuccessConfig.for_kind("grasp", **SMALL), 4),
+    )
+    scores = {}
+    for dtype in ("float32", "bfloat16"):
+        out = tmp_path / dtype
+        args = script.Args(
+            data_dir=tmp_path / "data", weights=tmp_path / "weights", out=out, networks=("grasp",),
+            compute_dtype=dtype,
+        )  # fmt: skip
+        assert script.main(args) == 0
+        scores[dtype] = json.loads((out / "report.json").read_text())["scores"]["grasp"]["test1"]
+    assert scores["float32"]["positive_rate"] == scores["bfloat16"]["positive_rate"]
+    assert scores["bfloat16"]["auroc"] == pytest.approx(scores["float32"]["auroc"], abs=0.05)
+    with pytest.raises(GppError, match="valid SP compute dtypes"):
+        script.main(
+            script.Args(data_dir=tmp_path / "data", weights=tmp_path / "weights", compute_dtype="fp8")
+        )
