@@ -151,7 +151,7 @@ class EpisodeConfig:
                 out.pop(name)
         # the sp networks' dtype by what it computes in: "auto" on a CPU with bfloat16 units continues the
         # episodes of an explicit bfloat16 run, and float32 those of the float32 default before "auto"
-        out.pop("sp_dtype", None)
+        out.pop("sp_dtype")
         if self.cost == "sp":
             from gpp.perception.success import resolve_compute_dtype
 
@@ -300,7 +300,7 @@ def task_cost_config(task_config: Any) -> Any:
 SP_GRASP_INPUT = 2
 # EpisodeConfig fields added after results files were first written: left out of the results key while at
 # their default, so the keys (and resumption) of earlier runs are unchanged
-_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_dtype", "sp_weights", "merge_observed")
+_KEYED_ONLY_WHEN_SET = ("obstacle_min_certainty", "sp_weights", "merge_observed")  # sp_dtype: results_config
 _DEFAULTS = {f.name: f.default for f in dataclasses.fields(EpisodeConfig)}
 
 _MOTION_LOCK = threading.Lock()

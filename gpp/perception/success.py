@@ -265,15 +265,12 @@ def success_logit(params: SuccessParams, points: jax.Array) -> jax.Array:
 def success_probability(params: SuccessParams, points: jax.Array) -> jax.Array:
     """Calibrated P(success) () of one input (N, 3): sigmoid(logit / T), 0 when it has fewer than
     config.min_points distinct points."""
-    p = jax.nn.sigmoid(success_logit(params, points) / params.config.temperature)
-    if params.config.min_points > 0:
-        p = jnp.where(distinct_rows(points) >= params.config.min_points, p, 0.0)
-    return p
+    return predict(params, points[None])[0]
 
 
 def predict(params: SuccessParams, inputs: jax.Array) -> jax.Array:
-    """Batched inference, the SP cost slot's predictor: (B, N, 3) inputs -> (B,) probabilities (those of
-    `success_probability` on each input)."""
+    """Batched inference, the SP cost slot's predictor: (B, N, 3) inputs -> (B,) probabilities, each
+    sigmoid(logit / T), 0 for an input with fewer than config.min_points distinct points."""
     p = jax.nn.sigmoid(predict_logits(params, inputs) / params.config.temperature)
     if params.config.min_points > 0:
         p = jnp.where(jax.vmap(distinct_rows)(inputs) >= params.config.min_points, p, 0.0)
