@@ -258,7 +258,8 @@ def distinct_rows(points: jax.Array) -> jax.Array:
 
 
 def success_logit(params: SuccessParams, points: jax.Array) -> jax.Array:
-    """Raw logit () of one input (N, 3) in the network frame [m] (before temperature and gating)."""
+    """Raw logit () of one input (N, 3) in the network frame [m] (before temperature and gating); with
+    leading batch axes (..., N, 3), the logits (...) of each (the network batches them itself)."""
     return nnx.merge(params.graphdef, params.state)(points)
 
 
@@ -279,7 +280,7 @@ def predict(params: SuccessParams, inputs: jax.Array) -> jax.Array:
 
 def predict_logits(params: SuccessParams, inputs: jax.Array) -> jax.Array:
     """(B, N, 3) -> (B,) raw logits (calibration and evaluation)."""
-    return nnx.merge(params.graphdef, params.state)(inputs)
+    return success_logit(params, inputs)
 
 
 _predict_jit = jax.jit(predict)

@@ -30,7 +30,7 @@ from gpp.perception.success import (
     distinct_rows,
     init_success,
     input_features,
-    success_logit,
+    predict_logits,
 )
 from gpp.perception.training import TrainConfig, TrainState, _fit, make_optimizer
 
@@ -130,7 +130,7 @@ def train_success(
 
     def loss_fn(state, batch_inputs, batch_labels):
         p = SuccessParams(state=state, graphdef=graphdef, config=model_config)
-        logits = jax.vmap(success_logit, in_axes=(None, 0))(p, batch_inputs)
+        logits = predict_logits(p, batch_inputs)
         return jnp.mean(optax.sigmoid_binary_cross_entropy(logits, batch_labels))
 
     def augment(batch, keys):
