@@ -355,17 +355,53 @@ def hands_from_frames(
 ) -> np.ndarray:
     """Host: the (B,) pairs `index` of `frames` (a slice: those rows, no copy), (B,) angles [rad] about y,
     (B,) offsets [m] along z -> (B, 4, 4) world_from_hand (see `hand_poses_from_pairs`)."""
+    return _hands(frames, index, np.cos(angles), np.sin(angles), offsets, np.zeros((len(offsets), 4, 4)))
+
+
+def _hands(
+    frames: PairFrames,
+    index: np.ndarray | slice,
+    c: np.ndarray,
+    s: np.ndarray,
+    offsets: np.ndarray,
+    out: np.ndarray,
+) -> np.ndarray:
+    """`hands_from_frames` from the angles' cosines c and sines s (B,), written into out (B, 4, 4), computed
+    in float64 (a float32 out receives them rounded as `astype(np.float32)` rounds them)."""
     y, x0, z0 = frames.y[index], frames.x0[index], frames.z0[index]
-    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    c, s = c[:, None], s[:, None]
     # rotating about y by angle t: x -> c x - s z, z -> s x + c z
     z = s * x0 + c * z0
-    poses = np.zeros((len(y), 4, 4))
-    poses[:, :3, 0] = c * x0 - s * z0
-    poses[:, :3, 1] = y
-    poses[:, :3, 2] = z
-    poses[:, :3, 3] = frames.mid[index] + offsets[:, None] * z
-    poses[:, 3, 3] = 1.0
-    return poses
+    out[:, :3, 0] = c * x0 - s * z0
+    out[:, :3, 1] = y
+    out[:, :3, 2] = z
+    out[:, :3, 3] = frames.mid[index] + offsets[:, None] * z
+    out[:, 3, :3] = 0.0
+    out[:, 3, 3] = 1.0
+    return out
+
+
+class HandDraws(NamedTuple):
+    """One round's random hands before their poses are built (`draw_hand_draws`): the drawn rows of
+    `frames` (B,) int, the rolls' cosines and sines (B,) and the offsets (B,) [m]. `poses(rows)` builds any
+    of them, with the very numbers of `draw_hands` (elementwise float64 maths on the rows, the cosines and
+    sines computed once for the round), so that a check can build and dispatch its candidates block by
+    block while the device checks the previous block, and the sampler builds only the kept ones."""
+
+    frames: PairFrames
+    index: np.ndarray
+    cos: np.ndarray
+    sin: np.ndarray
+    offsets: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def poses(self, rows: np.ndarray | slice = slice(None), out: np.ndarray | None = None) -> np.ndarray:
+        """(B', 4, 4) world_from_hand of the draws `rows` (float64; or written into `out`)."""
+        offsets = self.offsets[rows]
+        out = np.zeros((len(offsets), 4, 4)) if out is None else out
+        return _hands(self.frames, self.index[rows], self.cos[rows], self.sin[rows], offsets, out)
 
 
 def hand_poses_from_pairs(
@@ -391,12 +427,24 @@ def draw_hands(
     rolled U(0, 2 pi) about its closing axis and offset U(-half_depth, half_depth) [m] along its z axis.
     frames: `pair_frames(points, pairs)` if the caller keeps them (the same poses, without recomputing
     each drawn pair's frame)."""
+    return draw_hand_draws(points, pairs, batch, rng, half_depth, frames).poses()
+
+
+def draw_hand_draws(
+    points: np.ndarray,
+    pairs: np.ndarray,
+    batch: int,
+    rng: np.random.Generator,
+    half_depth: float,
+    frames: PairFrames | None = None,
+) -> HandDraws:
+    """`draw_hands`' random draws (the same rng calls) as `HandDraws`, poses not yet built."""
     index = rng.integers(0, len(pairs), batch)
     angles = rng.uniform(0.0, 2.0 * np.pi, batch)
     offsets = rng.uniform(-half_depth, half_depth, batch)
     if frames is None:
-        return hand_poses_from_pairs(points, pairs[index], angles, offsets)
-    return hands_from_frames(frames, index, angles, offsets)
+        frames, index = pair_frames(points, pairs[index]), np.arange(batch)
+    return HandDraws(frames, index, np.cos(angles), np.sin(angles), offsets)
 
 
 @functools.partial(jax.jit, static_argnames=("config",))
@@ -491,6 +539,7 @@ def sample_in_rounds(
     acceptance: float | None = None,
     max_candidates: int | None = None,
     frames: PairFrames | None = None,
+    check_draws: bool = False,
 ) -> SampledRounds:
     """The sampler's rounds: draw hands on random `pairs` (a random roll about the closing axis and depth
     each) and keep, in candidate order, those that `check(poses (B, 4, 4), needed) -> (ok (B,) bool,
@@ -505,6 +554,9 @@ def sample_in_rounds(
     The random draws depend only on rng, pairs, n, `acceptance` and the check's answers up to there, so
     samplers with different checks that agree draw the same hands. frames: `pair_frames(points, pairs)`,
     kept by a caller that samples the same pairs again (same hands, less host work per round).
+    check_draws: `check` receives the round's `HandDraws` instead of its poses and builds them itself (in
+    blocks, each dispatched before the next is built: `gpp.planning.components.check_grasp_poses`); only
+    the kept hands are then built here. The same hands either way.
     """
     half_depth = config.antipodal.half_extents[2]
     budget = config.max_rounds * config.max_batch if max_candidates is None else max(64, int(max_candidates))
@@ -518,13 +570,14 @@ def sample_in_rounds(
         rate = passed / looked if looked else prior
         batch = int(np.clip(np.ceil(1.3 * missing / max(rate, 1e-3)), 64, config.max_batch))
         batch = min(batch, budget - drawn)
-        poses = draw_hands(points, pairs, batch, rng, half_depth, frames)
-        ok, data = check(poses, missing)
+        draws = draw_hand_draws(points, pairs, batch, rng, half_depth, frames)
+        poses = None if check_draws else draws.poses()
+        ok, data = check(draws if check_draws else poses, missing)
         keep = np.flatnonzero(np.asarray(ok, bool))[:missing]
         drawn += batch
         looked += int(keep[-1]) + 1 if len(keep) == missing else batch
         passed += len(keep)
-        kept_poses.append(poses[keep])
+        kept_poses.append(draws.poses(keep) if poses is None else poses[keep])
         if data is not None:
             kept_data.append(np.asarray(data)[keep])
         kept += len(keep)

@@ -25,6 +25,7 @@ from gpp.geometry.collision import hand_collides
 from gpp.geometry.grasps import (
     DEFAULT_GRASP_SAMPLER,
     GraspSamplerConfig,
+    HandDraws,
     PairFrames,
     SampledRounds,
     antipodal_ok,
@@ -110,7 +111,28 @@ def _chunked(fn: Any, poses: np.ndarray, chunk: int, *args: Any) -> np.ndarray:
             padded[len(block) :] = np.eye(4, dtype=np.float32)
             block = padded
         out.append(fn(*args, block))
-    return np.concatenate([np.asarray(o) for o in out])[: len(poses)] if out else np.zeros(0, bool)
+    return _answers(out, len(poses))
+
+
+def _answers(out: list[Any], n: int) -> np.ndarray:
+    """The (n,) bool answers of `_chunked`'s dispatched calls, read in order."""
+    return np.concatenate([np.asarray(o) for o in out])[:n] if out else np.zeros(0, bool)
+
+
+def _built_and_chunked(fn: Any, draws: HandDraws, chunk: int, *args: Any) -> tuple[np.ndarray, np.ndarray]:
+    """`_chunked` on the poses of `draws`, each block of `chunk` built (float32) and dispatched before the
+    next is built, so that an accelerator checks one block while the host builds the next (ours: the
+    mug's 20-iteration plans spent a third of their sampling building hands before the first call).
+    -> ((B,) bool answers, (B, 4, 4) float32 poses, the same numbers as `draws.poses()` rounded)."""
+    n = len(draws)
+    poses = np.empty((-(-n // chunk) * chunk, 4, 4), np.float32)
+    poses[n:] = np.eye(4, dtype=np.float32)
+    out = []
+    for start in range(0, n, chunk):
+        stop = min(start + chunk, n)
+        draws.poses(slice(start, stop), out=poses[start:stop])
+        out.append(fn(*args, poses[start : start + chunk]))
+    return _answers(out, n), poses[:n]
 
 
 def check_grasp_poses(
@@ -119,7 +141,7 @@ def check_grasp_poses(
     mask: np.ndarray,
     padded_voxels: np.ndarray,
     voxel_mask: np.ndarray,
-    poses: np.ndarray,
+    poses: np.ndarray | HandDraws,
     config: AntipodalConfig,
     needed: int | None = None,
     fused: bool = False,
@@ -129,19 +151,22 @@ def check_grasp_poses(
     candidate, then the antipodal test on the collision-free ones in candidate order, stopping once
     `needed` have passed (later candidates are answered False; None: test all). Same answers as testing
     both on every candidate up to the `needed`-th accepted one; fixed chunk shapes, so each kernel
-    compiles once. fused: both tests on every candidate in calls of `FUSED_CHUNK` (accelerators)."""
-    poses = np.asarray(poses, np.float32)
+    compiles once. fused: both tests on every candidate in calls of `FUSED_CHUNK` (accelerators). poses may
+    be a round's `HandDraws`: its poses are then built block by block, each block dispatched before the next
+    is built (the same answers)."""
     if fused:
         fn = functools.partial(_fused_ok, config=config)
         args = (padded_points, padded_normals, mask, padded_voxels, voxel_mask)
-        return _chunked(fn, poses, FUSED_CHUNK, *args)
-    free = ~_chunked(
-        functools.partial(_hand_hits, gripper=config.gripper),
-        poses,
-        COLLISION_CHUNK,
-        padded_voxels,
-        voxel_mask,
-    )
+        if isinstance(poses, HandDraws):
+            return _built_and_chunked(fn, poses, FUSED_CHUNK, *args)[0]
+        return _chunked(fn, np.asarray(poses, np.float32), FUSED_CHUNK, *args)
+    hits = functools.partial(_hand_hits, gripper=config.gripper)
+    if isinstance(poses, HandDraws):
+        collides, poses = _built_and_chunked(hits, poses, COLLISION_CHUNK, padded_voxels, voxel_mask)
+    else:
+        poses = np.asarray(poses, np.float32)
+        collides = _chunked(hits, poses, COLLISION_CHUNK, padded_voxels, voxel_mask)
+    free = ~collides
     ok = np.zeros(len(poses), bool)
     survivors = np.flatnonzero(free)
     antipodal = functools.partial(antipodal_ok, config=config)
@@ -233,6 +258,7 @@ def sample_grasp_rounds(
         acceptance=acceptance,
         max_candidates=max_candidates,
         frames=prepared.frames,
+        check_draws=True,
     )
 
 

@@ -11,6 +11,7 @@ from gpp.geometry.grasps import (
     GraspSamplerConfig,
     antipodal_pairs,
     blocked_pairs,
+    draw_hand_draws,
     draw_hands,
     hand_poses_from_pairs,
     pair_frames,
@@ -233,6 +234,23 @@ def test_sampler_on_a_cup_as_wide_as_the_opening():
     for pose in samples.world_from_hand:
         assert np_antipodal(points, normals, pose)[0]
         assert not np_hand_collides(voxels, pose, gripper)
+
+
+def test_hand_draws_build_any_rows_with_the_numbers_of_draw_hands(box):
+    """`HandDraws.poses` of some rows, in float64 or into a float32 array, are those rows of `draw_hands`
+    (the same rng calls), bit for bit: the planner builds its candidates in blocks and only the kept ones."""
+    points, normals = box
+    pairs = antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085)
+    frames = pair_frames(points, pairs)
+    plain = draw_hands(points, pairs, 300, np.random.default_rng(5), 0.0375)
+    for kept_frames in (None, frames):
+        draws = draw_hand_draws(points, pairs, 300, np.random.default_rng(5), 0.0375, kept_frames)
+        rows = np.array([299, 0, 17, 17, 140])
+        assert len(draws) == 300 and np.array_equal(draws.poses(), plain)
+        assert np.array_equal(draws.poses(rows), plain[rows])
+        block = np.full((40, 4, 4), np.nan, np.float32)
+        draws.poses(slice(100, 140), out=block)
+        assert np.array_equal(block, plain[100:140].astype(np.float32))
 
 
 @pytest.mark.parametrize(

@@ -8,8 +8,23 @@ import jax
 import numpy as np
 import trimesh
 
-from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER, antipodal_pairs, sample_grasps, sampler_pairs
-from gpp.planning.components import GeometrySampler, prepare_cloud, sample_grasp_poses, sample_grasp_rounds
+from gpp.geometry.grasps import (
+    DEFAULT_GRASP_SAMPLER,
+    HandDraws,
+    antipodal_pairs,
+    draw_hand_draws,
+    sample_grasps,
+    sample_in_rounds,
+    sampler_pairs,
+)
+from gpp.planning.components import (
+    GeometrySampler,
+    _built_and_chunked,
+    check_grasp_poses,
+    prepare_cloud,
+    sample_grasp_poses,
+    sample_grasp_rounds,
+)
 from gpp.planning.regrasp import ObjectFrameCloud
 
 
@@ -93,3 +108,45 @@ def test_fused_and_two_stage_checks_keep_the_same_grasps():
         two_stage.looked,
         two_stage.passed,
     )
+
+
+def test_checks_that_build_the_hands_block_by_block_keep_the_very_same_grasps():
+    """The planner's checks build each round's hands in blocks (`HandDraws`), dispatching one before
+    building the next: the kept grasps, bit for bit, and the counts of checks given built poses."""
+    points, normals = _cup()
+    config = DEFAULT_GRASP_SAMPLER
+    pairs = antipodal_pairs(points, normals, config.antipodal.cos_theta, config.antipodal.gripper.max_width)
+    prepared = prepare_cloud(points, normals, np.random.default_rng(0), config, pairs)
+    for fused in (False, True):
+
+        def check(poses, needed, fused=fused):
+            assert not isinstance(poses, HandDraws)
+            args = (prepared.padded_points, prepared.padded_normals, prepared.mask)
+            args += (prepared.padded_voxels, prepared.voxel_mask)
+            return check_grasp_poses(*args, poses, config.antipodal, needed, fused), None
+
+        rng = np.random.default_rng(2)
+        frames = prepared.frames
+        built = sample_in_rounds(prepared.points, prepared.pairs, 150, rng, config, check, frames=frames)
+        blocks = sample_grasp_rounds(prepared, 150, np.random.default_rng(2), config, fused=fused)
+        assert built.tested > 1024, "rounds of several collision blocks"
+        assert len(blocks.poses) == 150 and np.array_equal(blocks.poses, built.poses)
+        assert (blocks.tested, blocks.looked, blocks.passed) == (built.tested, built.looked, built.passed)
+
+
+def test_blocks_are_built_and_dispatched_in_order_with_the_poses_rounded_as_float32():
+    points, normals = _cup()
+    pairs = antipodal_pairs(points, normals, 0.9, 0.085)
+    draws = draw_hand_draws(points, pairs, 1000, np.random.default_rng(4), 0.0375)
+    seen = []
+
+    def fn(block):
+        seen.append(np.array(block))
+        return block[:, 0, 3] > 0.0
+
+    answers, poses = _built_and_chunked(fn, draws, 64)
+    want = draws.poses().astype(np.float32)
+    assert len(seen) == 16 and all(s.shape == (64, 4, 4) for s in seen)
+    assert np.array_equal(poses, want) and np.array_equal(answers, want[:, 0, 3] > 0.0)
+    padding = np.broadcast_to(np.eye(4), (24, 4, 4))
+    assert np.array_equal(seen[-1][1000 - 15 * 64 :], padding), "the last block is padded with identities"

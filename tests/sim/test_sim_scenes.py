@@ -1,6 +1,7 @@
 """Scenes: settled at rest over the workspace without interpenetration; deterministic; files round-trip."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -60,13 +61,23 @@ def test_deterministic_from_seed(packing_scenes):
     assert np.allclose(again.world_from_obj, packing_scenes[0].world_from_obj)
 
 
-def test_a_scene_needing_more_than_three_drops_settles_and_a_hopeless_one_is_a_clear_error():
-    # test1 packing, seed 123: scene 4 comes to rest only on its fourth drop (objects rolled off the workspace
-    # or a boat kept rocking on the first three); with three drops the whole batch used to fail
-    scenes = S.make_scenes("packing", "test1", 5, seed=123)
-    assert len(scenes) == 5 and _max_penetration(scenes[4]) < 0.002
-    with pytest.raises(S.SettleError, match="scene 4 .seed 123. did not come to rest in 3 drops"):
-        S.make_scenes("packing", "test1", 5, seed=123, config=S.SceneConfig(max_attempts=3))
+def test_a_scene_needing_more_drops_settles_and_a_hopeless_one_is_a_clear_error():
+    # Which packing scenes need another drop (objects rolled off the workspace, a boat kept rocking) depends
+    # on the CPU's floating point (MuJoCo's SIMD paths: test1 seed 123's scene 4 needed four drops on an
+    # Intel Xeon and one on an AMD EPYC), so the test finds a batch of five where one scene needs more than
+    # one (about every other seed on the AMD machine): with one drop it is an error naming the scene and
+    # seed, with the default drops the whole batch settles (a cap of three drops used to fail the batch)
+    failure = None
+    for seed in range(100, 120):
+        try:
+            S.make_scenes("packing", "test1", 5, seed=seed, config=S.SceneConfig(max_attempts=1))
+        except S.SettleError as error:
+            failure = error
+            break
+    assert failure is not None, "no batch of five packing scenes needed a second drop in 20 seeds"
+    assert re.search(rf"scene [0-4] .seed {seed}. did not come to rest in 1 drops", str(failure))
+    scenes = S.make_scenes("packing", "test1", 5, seed=seed)
+    assert len(scenes) == 5 and max(_max_penetration(scene) for scene in scenes) < 0.002
     # a drop can never rest within one check: a GppError (printed without a traceback) that is also the
     # RuntimeError the redrawing callers catch
     with pytest.raises(GppError, match="try another seed or more drops") as error:
