@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -137,6 +136,7 @@ def main(args: Args) -> None:
     from gpp.geometry.grasps import GraspSamplerConfig, sample_grasps
     from gpp.geometry.placements import sample_temporary_places
     from gpp.geometry.reference import np_antipodal
+    from gpp.machine import machine_record
 
     if args.quick:
         args = dataclasses.replace(
@@ -330,12 +330,7 @@ def main(args: Args) -> None:
             nt.add_row(row["category"], f"{row['flipped']:.3f}", f"{row['median_axis_error_deg']:.1f}")
         console.print(nt)
     record = {
-        "machine": {
-            "platform": platform.platform(),
-            "processor": platform.processor(),
-            "backend": jax.default_backend(),
-            "devices": [str(d) for d in jax.devices()],
-        },
+        "machine": machine_record(),
         "sizes": {
             "points": args.points,
             "grasps": args.grasps,

@@ -64,6 +64,7 @@ def main(args: Args) -> int:
     from rich.table import Table
 
     from gpp.evaluation.episodes import EpisodeConfig, RunOptions, run_episodes
+    from gpp.machine import cpu_model
     from gpp.sim.physics import cpu_threads
 
     workers = args.workers or min(args.batch, cpu_threads())
@@ -120,6 +121,7 @@ def main(args: Args) -> int:
         "device": jax.default_backend(),
         "devices": [str(d) for d in jax.devices()],
         "machine": platform.platform(),
+        "processor": cpu_model(),
         "cpu_threads": cpu_threads(),
         "warmup_s": warmup_s,
         "modes": rows,

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 import time
 from pathlib import Path
 
@@ -82,6 +81,7 @@ def main(args: Args) -> None:
 
     import gpp  # noqa: F401  (XLA flags before jax initialises)
     from gpp.geometry.grasps import DEFAULT_GRASP_SAMPLER
+    from gpp.machine import machine_record
     from gpp.perception.success import resolve_compute_dtype
     from gpp.planning.benchmark import (
         benchmark_object,
@@ -134,10 +134,7 @@ def main(args: Args) -> None:
     def record_of(rows: list[dict], finished: bool) -> dict:
         return {
             "benchmark": "regrasp planning per object",
-            "backend": jax.default_backend(),
-            "devices": [str(d) for d in jax.devices()],
-            "machine": platform.platform(),
-            "processor": platform.processor(),
+            **machine_record(),
             "args": {k: (str(v) if isinstance(v, Path) else v) for k, v in dataclasses.asdict(args).items()},
             "sp_compute_dtype": sp_dtype,
             "wall_s": time.perf_counter() - began,

@@ -303,6 +303,8 @@ def main(args: Args) -> int:
     console.print("motion planning ...")
     motion_result = bench_motion(args, scene, feasible, q, rng)
 
+    from gpp.machine import cpu_model
+
     device = jax.devices()[0]
     table = Table(
         title=f"gpp robot benchmark on {device.platform} ({device.device_kind}), {os.cpu_count()} CPUs"
@@ -350,6 +352,7 @@ def main(args: Args) -> int:
             "kind": device.device_kind,
             "cpus": os.cpu_count(),
             "machine": platform.machine(),
+            "processor": cpu_model(),
             "python": platform.python_version(),
         },
         "args": {k: str(v) for k, v in dataclasses.asdict(args).items()},

@@ -22,6 +22,7 @@ import mujoco
 import numpy as np
 
 import gpp  # noqa: F401  (sets XLA flags before jax initialises)
+from gpp.machine import cpu_model
 from gpp.objects import sample_objects
 from gpp.sensor import camera as C
 from gpp.sim import physics as P
@@ -360,6 +361,7 @@ def main(args: Args) -> None:
         "jax_backend": jax.default_backend(),
         "cpu_threads": P.cpu_threads(),
         "platform": platform.platform(),
+        "processor": cpu_model(),
         "mujoco": mujoco.__version__,
         "task": args.task,
         "objects": [o.name for o in objects],

@@ -22,6 +22,7 @@ from flax import nnx, serialization, struct
 from gpp.errors import GppError, unknown_name
 from gpp.geometry.antipodal import closing_region_input
 from gpp.geometry.gripper import DEFAULT_GRIPPER, GripperConfig
+from gpp.machine import cpu_flags
 from gpp.perception.checkpoint import (
     WEIGHTS_DIR,
     _config_from_json,
@@ -179,14 +180,7 @@ def with_compute_dtype(params: SuccessParams, compute_dtype: str) -> SuccessPara
 def cpu_has_bf16_units(cpuinfo: str | Path = "/proc/cpuinfo") -> bool:
     """Whether this CPU multiplies bfloat16 in hardware (a flag of BF16_CPU_FLAGS in cpuinfo's first
     "flags" line; False where the file is missing, e.g. not Linux)."""
-    try:
-        text = Path(cpuinfo).read_text()
-    except OSError:
-        return False
-    for line in text.splitlines():
-        if line.startswith("flags"):
-            return any(flag in line.split(":", 1)[-1].split() for flag in BF16_CPU_FLAGS)
-    return False
+    return not cpu_flags(cpuinfo).isdisjoint(BF16_CPU_FLAGS)
 
 
 def resolve_compute_dtype(
