@@ -7,7 +7,8 @@ from gpp.perception.success import cpu_has_bf16_units
 
 AMD = "processor\t: 0\nvendor_id\t: AuthenticAMD\nmodel name\t: AMD EPYC\nflags\t\t: fpu sse fma avx avx2\n\n"
 INTEL = (
-    "processor\t: 0\nmodel name\t: Intel(R) Xeon(R) Platinum 8488C\nflags\t\t: fpu avx2 avx512f amx_bf16 amx_tile\n"
+    "processor\t: 0\nmodel name\t: Intel(R) Xeon(R) Platinum 8488C\n"
+    "flags\t\t: fpu avx2 avx512f amx_bf16 amx_tile\n"
     "\nprocessor\t: 1\nmodel name\t: another\nflags\t\t: fpu\n"
 )
 

@@ -382,9 +382,9 @@ def _hands(
 
 
 class HandDraws(NamedTuple):
-    """One round's random hands before their poses are built (`draw_hand_draws`): the drawn rows of
+    """One round's random hands before their poses are built (`draw_hands`): the drawn rows of
     `frames` (B,) int, the rolls' cosines and sines (B,) and the offsets (B,) [m]. `poses(rows)` builds any
-    of them, with the very numbers of `draw_hands` (elementwise float64 maths on the rows, the cosines and
+    of them, with the numbers of building them all (elementwise float64 maths on the rows, the cosines and
     sines computed once for the round), so that a check can build and dispatch its candidates block by
     block while the device checks the previous block, and the sampler builds only the kept ones."""
 
@@ -422,23 +422,11 @@ def draw_hands(
     rng: np.random.Generator,
     half_depth: float,
     frames: PairFrames | None = None,
-) -> np.ndarray:
-    """The sampler's random hands: (batch, 4, 4) poses on pairs drawn uniformly from `pairs` (P, 2), each
-    rolled U(0, 2 pi) about its closing axis and offset U(-half_depth, half_depth) [m] along its z axis.
-    frames: `pair_frames(points, pairs)` if the caller keeps them (the same poses, without recomputing
-    each drawn pair's frame)."""
-    return draw_hand_draws(points, pairs, batch, rng, half_depth, frames).poses()
-
-
-def draw_hand_draws(
-    points: np.ndarray,
-    pairs: np.ndarray,
-    batch: int,
-    rng: np.random.Generator,
-    half_depth: float,
-    frames: PairFrames | None = None,
 ) -> HandDraws:
-    """`draw_hands`' random draws (the same rng calls) as `HandDraws`, poses not yet built."""
+    """The sampler's random hands on pairs drawn uniformly from `pairs` (P, 2), each rolled U(0, 2 pi) about
+    its closing axis and offset U(-half_depth, half_depth) [m] along its z axis, as `HandDraws`: `.poses()`
+    builds their (batch, 4, 4) world_from_hand. frames: `pair_frames(points, pairs)` if the caller keeps them
+    (the same poses, without recomputing each drawn pair's frame)."""
     index = rng.integers(0, len(pairs), batch)
     angles = rng.uniform(0.0, 2.0 * np.pi, batch)
     offsets = rng.uniform(-half_depth, half_depth, batch)
@@ -570,7 +558,7 @@ def sample_in_rounds(
         rate = passed / looked if looked else prior
         batch = int(np.clip(np.ceil(1.3 * missing / max(rate, 1e-3)), 64, config.max_batch))
         batch = min(batch, budget - drawn)
-        draws = draw_hand_draws(points, pairs, batch, rng, half_depth, frames)
+        draws = draw_hands(points, pairs, batch, rng, half_depth, frames)
         poses = None if check_draws else draws.poses()
         ok, data = check(draws if check_draws else poses, missing)
         keep = np.flatnonzero(np.asarray(ok, bool))[:missing]
@@ -616,7 +604,7 @@ def rejection_counts(
     out = {"pairs": float(len(pairs)), "candidates": float(n_candidates)}
     if not len(pairs) or n_candidates <= 0:
         return out
-    poses = draw_hands(points, pairs, n_candidates, rng, config.antipodal.half_extents[2])
+    poses = draw_hands(points, pairs, n_candidates, rng, config.antipodal.half_extents[2]).poses()
     padded_points, mask, padded_normals = pad_cloud(points, _bucket(len(points)), normals)
     antipodal = np.zeros(n_candidates, bool)
     for start in range(0, n_candidates, chunk):

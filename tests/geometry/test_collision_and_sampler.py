@@ -11,7 +11,6 @@ from gpp.geometry.grasps import (
     GraspSamplerConfig,
     antipodal_pairs,
     blocked_pairs,
-    draw_hand_draws,
     draw_hands,
     hand_poses_from_pairs,
     pair_frames,
@@ -236,15 +235,19 @@ def test_sampler_on_a_cup_as_wide_as_the_opening():
         assert not np_hand_collides(voxels, pose, gripper)
 
 
-def test_hand_draws_build_any_rows_with_the_numbers_of_draw_hands(box):
-    """`HandDraws.poses` of some rows, in float64 or into a float32 array, are those rows of `draw_hands`
-    (the same rng calls), bit for bit: the planner builds its candidates in blocks and only the kept ones."""
+def test_hand_draws_build_any_rows_with_the_numbers_of_the_per_pair_poses(box):
+    """`draw_hands(...).poses(rows)`, in float64 or into a float32 array, are those rows of
+    `hand_poses_from_pairs` on the same rng draws (pair, roll, offset), bit for bit: the planner builds its
+    candidates in blocks and the kept ones alone."""
     points, normals = box
     pairs = antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085)
     frames = pair_frames(points, pairs)
-    plain = draw_hands(points, pairs, 300, np.random.default_rng(5), 0.0375)
+    rng = np.random.default_rng(5)
+    index = rng.integers(0, len(pairs), 300)
+    angles, offsets = rng.uniform(0.0, 2.0 * np.pi, 300), rng.uniform(-0.0375, 0.0375, 300)
+    plain = hand_poses_from_pairs(points, pairs[index], angles, offsets)
     for kept_frames in (None, frames):
-        draws = draw_hand_draws(points, pairs, 300, np.random.default_rng(5), 0.0375, kept_frames)
+        draws = draw_hands(points, pairs, 300, np.random.default_rng(5), 0.0375, kept_frames)
         rows = np.array([299, 0, 17, 17, 140])
         assert len(draws) == 300 and np.array_equal(draws.poses(), plain)
         assert np.array_equal(draws.poses(rows), plain[rows])
@@ -287,8 +290,8 @@ def test_draw_hands_on_kept_pair_frames_gives_the_very_same_poses(box):
     points, normals = box
     pairs = antipodal_pairs(points, normals, DEFAULT_ANTIPODAL.cos_theta, 0.085)
     frames = pair_frames(points, pairs)
-    plain = draw_hands(points, pairs, 700, np.random.default_rng(3), 0.0375)
-    kept = draw_hands(points, pairs, 700, np.random.default_rng(3), 0.0375, frames)
+    plain = draw_hands(points, pairs, 700, np.random.default_rng(3), 0.0375).poses()
+    kept = draw_hands(points, pairs, 700, np.random.default_rng(3), 0.0375, frames).poses()
     assert len(pairs) > 10 and np.array_equal(plain, kept)  # bit for bit: the planner's plans do not move
     # the hands are rigid frames with y along their pair, centred within the offset of its midpoint
     rotations = kept[:, :3, :3]

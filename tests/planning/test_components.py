@@ -12,7 +12,7 @@ from gpp.geometry.grasps import (
     DEFAULT_GRASP_SAMPLER,
     HandDraws,
     antipodal_pairs,
-    draw_hand_draws,
+    draw_hands,
     sample_grasps,
     sample_in_rounds,
     sampler_pairs,
@@ -137,7 +137,7 @@ def test_checks_that_build_the_hands_block_by_block_keep_the_very_same_grasps():
 def test_blocks_are_built_and_dispatched_in_order_with_the_poses_rounded_as_float32():
     points, normals = _cup()
     pairs = antipodal_pairs(points, normals, 0.9, 0.085)
-    draws = draw_hand_draws(points, pairs, 1000, np.random.default_rng(4), 0.0375)
+    draws = draw_hands(points, pairs, 1000, np.random.default_rng(4), 0.0375)
     seen = []
 
     def fn(block):
