@@ -22,6 +22,7 @@ from gpp.costs.inputs import ObjectCloud, Uncertainties
 from gpp.costs.mc import (
     DEFAULT_MC,
     MCConfig,
+    SampleColumns,
     ShapeSamples,
     laplace_probability,
     mc_grasp_counts,
@@ -58,14 +59,16 @@ class Scores(NamedTuple):
     place_probs: jnp.ndarray
 
 
-def _grasp_probs(estimator, cloud, uncertainties, poses, samples, sp: SPModels | None, config: CostConfig):
+def _grasp_probs(
+    estimator, cloud, uncertainties, poses, samples, columns, sp: SPModels | None, config: CostConfig
+):
     if estimator in ("gq", "cu"):
         result = antipodal_batch(cloud.points, cloud.normals, cloud.mask, poses, config.antipodal)
         if estimator == "gq":
             return gq_probability(result, config.gq)
         return cu_grasp_probability(result, uncertainties)
     if estimator == "mc":
-        counts = mc_grasp_counts(cloud, samples, poses, config.antipodal, config.mc)
+        counts = mc_grasp_counts(cloud, samples, poses, config.antipodal, config.mc, columns=columns)
         return laplace_probability(counts, samples.points.shape[0])
     return sp_grasp_probability(sp, cloud, poses, uncertainties.completion)
 
@@ -98,6 +101,7 @@ def _score(
     triangles,
     key,
     samples,
+    columns,
     sp_spec,
     sp_params,
 ):
@@ -107,7 +111,9 @@ def _score(
     sp = None
     if sp_spec is not None:
         sp = dataclasses.replace(sp_spec, grasp_params=sp_params[0], place_params=sp_params[1])
-    grasp_probs = [_grasp_probs(e, cloud, uncertainties, poses, samples, sp, config) for e in preset.grasp]
+    grasp_probs = [
+        _grasp_probs(e, cloud, uncertainties, poses, samples, columns, sp, config) for e in preset.grasp
+    ]
     place_probs = (
         [_place_probs(e, cloud, uncertainties, places, triangles, samples, sp, config) for e in preset.place]
         if places.shape[0] > 0
@@ -147,6 +153,7 @@ def score_grasps_and_places(
     key: jax.Array | int | None = None,
     config: CostConfig = DEFAULT_COSTS,
     samples: ShapeSamples | None = None,
+    sample_columns: SampleColumns | None = None,
     sp: SPModels | None = None,
 ) -> Scores:
     """Score every grasp and temporary place of one object under one cost preset (one jitted call).
@@ -159,6 +166,8 @@ def score_grasps_and_places(
     support_triangles: (P, 3) int contact triangles of the placements (needed by "cu").
     key: PRNG key or int seed for the MC shape samples (needed by "mc", "mc+gq" unless `samples` given).
     samples: precomputed shape samples (reuse across planner iterations: same samples, comparable costs).
+    sample_columns: `gpp.costs.mc.sample_columns(samples)`, computed once with the samples (the same costs;
+        the MC grasp counts 1.5x faster on the CPU).
     sp: the SP predictors (needed by "sp").
     Shapes are static: keep G, P and the padded N fixed across calls to compile once.
     """
@@ -202,6 +211,7 @@ def score_grasps_and_places(
         triangles,
         key,
         samples,
+        sample_columns if samples is not None else None,
         sp_spec,
         sp_params,
     )

@@ -16,7 +16,7 @@ import jax
 import numpy as np
 
 from gpp.costs.inputs import make_object_cloud
-from gpp.costs.mc import sample_shapes
+from gpp.costs.mc import sample_columns, sample_shapes
 from gpp.costs.presets import CostPreset, get_preset
 from gpp.costs.scoring import DEFAULT_COSTS, CostConfig, score_grasps_and_places, uncommitted_key
 from gpp.geometry.antipodal import AntipodalConfig, antipodal_test
@@ -63,6 +63,7 @@ class _IdentityCache:
 
 NO_PACKING_BOX = CollisionConfig(packing_box=False)  # canonical, bottles, blocks scenes
 _SAMPLE_SHAPES = jax.jit(sample_shapes, static_argnames=("config",))
+_SAMPLE_COLUMNS = jax.jit(sample_columns)  # a call of its own: its outputs are laid out row by row
 
 
 COLLISION_CHUNK = 1024  # candidate poses per hand-collision call (one compiled shape)
@@ -361,10 +362,11 @@ class BatchedScorer:
         padded, uncertainties = make_object_cloud(
             cloud.points, cloud.normals, cloud.uncertainty, cloud.segmentation
         )
-        samples = None
+        samples = columns = None
         if self.preset.needs_samples:
             samples = _SAMPLE_SHAPES(uncommitted_key(key), padded, uncertainties, config=self.config.mc)
-        return (padded, uncertainties), samples
+            columns = _SAMPLE_COLUMNS(samples)
+        return (padded, uncertainties), samples, columns
 
     def _inputs(self, key: jax.Array, cloud: ObjectFrameCloud):
         return self._inputs_cache.get(cloud.points, lambda: self._make_inputs(key, cloud))
@@ -374,7 +376,7 @@ class BatchedScorer:
     ) -> tuple[np.ndarray, np.ndarray]:
         if self.preset.name == "none" or (not self.preset.grasp and not self.preset.place):
             return np.zeros(len(obj_from_hand)), np.zeros(len(world_from_obj))
-        (padded, uncertainties), samples = self._inputs(key, cloud)
+        (padded, uncertainties), samples, columns = self._inputs(key, cloud)
         triangles = None
         if "cu" in self.preset.place and len(world_from_obj):
             triangles = placements_from_poses(cloud.points, world_from_obj).support_triangles
@@ -410,6 +412,7 @@ class BatchedScorer:
             key=key,
             config=self.config,
             samples=samples,
+            sample_columns=columns,
             sp=self.sp,
         )
         return np.asarray(scores.grasp_costs), np.asarray(scores.place_costs)

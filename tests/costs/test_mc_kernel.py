@@ -6,7 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from gpp.costs.mc import MCConfig, mc_grasp_counts, sample_shapes
+from gpp.costs.mc import MCConfig, mc_grasp_counts, sample_columns, sample_shapes
+from gpp.costs.scoring import CostConfig, score_grasps_and_places
 from gpp.geometry.antipodal import DEFAULT_ANTIPODAL, columns_in_region, contacts_and_pairs, hand_columns
 
 
@@ -50,3 +51,26 @@ def test_mc_counts_equal_the_per_sample_test(scene):
     want = per_sample_counts(cloud, samples, poses, config)
     np.testing.assert_array_equal(got, want)
     assert 0 < want.sum() < 6 * len(poses), "noise must make some samples fail and some pass"
+
+
+def test_precomputed_sample_columns_give_the_same_counts_and_costs(scene):
+    """`sample_columns` computed once per object (the planner's scorer) or transposed inside the kernel:
+    the same MC grasp counts, and the same mc+gq costs from `score_grasps_and_places`, bit for bit."""
+    config = MCConfig(n_samples=8)
+    cloud, unc = scene["cloud"], scene["unc"]
+    samples = jax.jit(lambda k: sample_shapes(k, cloud, unc, config))(jax.random.key(2))
+    columns = jax.jit(sample_columns)(samples)
+    assert columns.points[0].shape == columns.mask.shape == (cloud.points.shape[0], 8)
+    np.testing.assert_array_equal(np.asarray(columns.normals[2]), np.asarray(samples.normals[..., 2]).T)
+    poses = jnp.asarray(scene["grasps"], jnp.float32)
+    counts = jax.jit(lambda p, c: mc_grasp_counts(cloud, samples, p, DEFAULT_ANTIPODAL, config, columns=c))
+    inside = jax.jit(lambda p: mc_grasp_counts(cloud, samples, p, DEFAULT_ANTIPODAL, config))
+    got, want = np.asarray(counts(poses, columns)), np.asarray(inside(poses))
+    assert 0 < want.sum() < 8 * len(poses)
+    np.testing.assert_array_equal(got, want)
+    costs = CostConfig(mc=config)
+    args = ("mc+gq", cloud, unc, poses, scene["places"].placed_from_cloud)
+    plain = score_grasps_and_places(*args, config=costs, samples=samples)
+    ours = score_grasps_and_places(*args, config=costs, samples=samples, sample_columns=columns)
+    for a, b in zip(plain, ours, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
