@@ -111,14 +111,20 @@ def _score(
     sp = None
     if sp_spec is not None:
         sp = dataclasses.replace(sp_spec, grasp_params=sp_params[0], place_params=sp_params[1])
-    grasp_probs = [
-        _grasp_probs(e, cloud, uncertainties, poses, samples, columns, sp, config) for e in preset.grasp
-    ]
-    place_probs = (
-        [_place_probs(e, cloud, uncertainties, places, triangles, samples, sp, config) for e in preset.place]
-        if places.shape[0] > 0
-        else []
-    )
+    # Each estimator reads its inputs through an optimization barrier (ours): without it XLA fuses a preset's
+    # estimators into one another (mc's and gq's grasp kernels both transform every point into each hand's
+    # frame), and mc+gq's call took 1.2-1.3x the time of its estimators apart on the CPU; the same numbers
+    inputs = (cloud, uncertainties, poses, places, triangles, samples, columns)
+    grasp_probs, place_probs = [], []
+    for estimator in preset.grasp:
+        inputs = jax.lax.optimization_barrier(inputs)
+        cloud, uncertainties, poses, _, _, samples, columns = inputs
+        grasp_probs.append(_grasp_probs(estimator, cloud, uncertainties, poses, samples, columns, sp, config))
+    for estimator in preset.place if places.shape[0] > 0 else ():
+        inputs = jax.lax.optimization_barrier(inputs)
+        cloud, uncertainties, _, places, triangles, samples, _ = inputs
+        probs = _place_probs(estimator, cloud, uncertainties, places, triangles, samples, sp, config)
+        place_probs.append(probs)
     grasp_costs, g = _terms(grasp_probs, preset.grasp_factor, config.probability_floor, poses.shape[0])
     place_costs, p = _terms(place_probs, preset.place_factor, config.probability_floor, places.shape[0])
     return Scores(grasp_costs, place_costs, g, p)

@@ -65,6 +65,12 @@ def test_mc_cost_is_half_log_of_laplace_counts(scene):
     assert np.allclose(
         np.asarray(both.grasp_costs), np.asarray(scores.grasp_costs) + np.asarray(gq.grasp_costs), atol=1e-4
     )
+    # each estimator of a combined preset gives the very probabilities it gives alone (the scorer keeps XLA from
+    # fusing them into one another: the same numbers, bit for bit)
+    np.testing.assert_array_equal(
+        np.asarray(both.grasp_probs), np.asarray(scores.grasp_probs) * np.asarray(gq.grasp_probs)
+    )
+    np.testing.assert_array_equal(np.asarray(both.place_probs), np.asarray(scores.place_probs))
 
 
 def test_a_committed_key_scores_as_its_uncommitted_copy_and_inputs_may_be_host_or_device(scene):
