@@ -111,17 +111,19 @@ def _score(
     sp = None
     if sp_spec is not None:
         sp = dataclasses.replace(sp_spec, grasp_params=sp_params[0], place_params=sp_params[1])
-    # Each estimator reads its inputs through an optimization barrier (ours): without it XLA fuses a preset's
-    # estimators into one another (mc's and gq's grasp kernels both transform every point into each hand's
-    # frame), and mc+gq's call took 1.2-1.3x the time of its estimators apart on the CPU; the same numbers
+    # On the CPU each estimator reads its inputs through an optimization barrier (ours): without it XLA fuses
+    # a preset's estimators into one another (mc's and gq's grasp kernels both transform every point into
+    # each hand's frame), and mc+gq's call took 1.2-1.3x the time of its estimators apart; the same numbers.
+    # Accelerators keep XLA's own fusion (not measured there).
+    apart = jax.lax.optimization_barrier if jax.default_backend() == "cpu" else lambda inputs: inputs
     inputs = (cloud, uncertainties, poses, places, triangles, samples, columns)
     grasp_probs, place_probs = [], []
     for estimator in preset.grasp:
-        inputs = jax.lax.optimization_barrier(inputs)
+        inputs = apart(inputs)
         cloud, uncertainties, poses, _, _, samples, columns = inputs
         grasp_probs.append(_grasp_probs(estimator, cloud, uncertainties, poses, samples, columns, sp, config))
     for estimator in preset.place if places.shape[0] > 0 else ():
-        inputs = jax.lax.optimization_barrier(inputs)
+        inputs = apart(inputs)
         cloud, uncertainties, _, places, triangles, samples, _ = inputs
         probs = _place_probs(estimator, cloud, uncertainties, places, triangles, samples, sp, config)
         place_probs.append(probs)
