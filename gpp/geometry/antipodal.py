@@ -70,17 +70,18 @@ def in_closing_region(points_hand: jnp.ndarray, half_extents: tuple[float, float
 
 
 def hand_columns(world_from_hand: jnp.ndarray, points: jnp.ndarray, translate: bool = True):
-    """(N, 3) -> three (N,) hand-frame coordinate columns (x, y, z).
+    """(N, 3) -> three (N,) hand-frame coordinate columns (x, y, z). points may also be given as its three
+    (N,) coordinate columns (a tuple): a caller that tests one cloud against many hands lays them out once,
+    and each hand then reads contiguous columns instead of every third float (the same numbers).
 
     Written column by column on purpose: XLA on the CPU runs this ~10x faster than a batched (N,3)@(3,3)
     matmul inside vmap (measured, docs/geometry_costs.md).
     """
     r = world_from_hand[:3, :3]
+    px, py, pz = points if isinstance(points, tuple) else (points[..., 0], points[..., 1], points[..., 2])
     if translate:
         t = world_from_hand[:3, 3]
-        px, py, pz = points[..., 0] - t[0], points[..., 1] - t[1], points[..., 2] - t[2]
-    else:
-        px, py, pz = points[..., 0], points[..., 1], points[..., 2]
+        px, py, pz = px - t[0], py - t[1], pz - t[2]
     return tuple(px * r[0, j] + py * r[1, j] + pz * r[2, j] for j in range(3))
 
 

@@ -22,7 +22,8 @@ def hand_collides(
 ) -> jnp.ndarray:
     """True iff a valid point lies inside a finger box or the palm box (closed boxes).
 
-    points: (N, 3) float32 [m] in the frame of world_from_hand (4, 4); mask: (N,) bool.
+    points: (N, 3) float32 [m] in the frame of world_from_hand (4, 4), or its three (N,) columns (a tuple,
+    `hand_columns`); mask: (N,) bool.
     """
     x, y, z = hand_columns(world_from_hand, points)
     hit = jnp.zeros(x.shape, bool)

@@ -140,7 +140,7 @@ def check_grasp_poses(
     padded_points: np.ndarray,
     padded_normals: np.ndarray,
     mask: np.ndarray,
-    padded_voxels: np.ndarray,
+    padded_voxels: np.ndarray | tuple[jax.Array, jax.Array, jax.Array],
     voxel_mask: np.ndarray,
     poses: np.ndarray | HandDraws,
     config: AntipodalConfig,
@@ -154,7 +154,7 @@ def check_grasp_poses(
     both on every candidate up to the `needed`-th accepted one; fixed chunk shapes, so each kernel
     compiles once. fused: both tests on every candidate in calls of `FUSED_CHUNK` (accelerators). poses may
     be a round's `HandDraws`: its poses are then built block by block, each block dispatched before the next
-    is built (the same answers)."""
+    is built (the same answers). padded_voxels: (V, 3), or `PreparedCloud.voxel_columns` (same answers)."""
     if fused:
         fn = functools.partial(_fused_ok, config=config)
         args = (padded_points, padded_normals, mask, padded_voxels, voxel_mask)
@@ -185,7 +185,9 @@ class PreparedCloud(NamedTuple):
     """A cloud as the planner's grasp sampler uses it, built once per object (`prepare_cloud`): the points
     and normals (N, 3) float32, their padded copies and mask, the padded 5 mm collision voxels and mask,
     the sampler's point pairs (P, 2) and their hand frames (`pair_frames`). The padded arrays are jax arrays
-    on the default device, put there once, so that the per-round checks do not transfer them again."""
+    on the default device, put there once, so that the per-round checks do not transfer them again;
+    voxel_columns: the padded voxels' three (V,) coordinate columns, which the collision checks read
+    (`hand_columns`: 1.3x faster than the (V, 3) rows on the CPU, the same answers)."""
 
     points: np.ndarray
     normals: np.ndarray
@@ -196,6 +198,7 @@ class PreparedCloud(NamedTuple):
     voxel_mask: jax.Array
     pairs: np.ndarray
     frames: PairFrames
+    voxel_columns: tuple[jax.Array, jax.Array, jax.Array]
 
 
 def prepare_cloud(
@@ -214,8 +217,11 @@ def prepare_cloud(
     if pairs is None:
         pairs = sampler_pairs(points, normals, rng, config, voxels=voxels)
     pairs = np.asarray(pairs)
+    columns = tuple(np.ascontiguousarray(padded_voxels[:, j]) for j in range(3))
     on_device = jax.device_put((padded_points, padded_normals, mask, padded_voxels, voxel_mask))
-    return PreparedCloud(points, normals, *on_device, pairs, pair_frames(points, pairs))
+    return PreparedCloud(
+        points, normals, *on_device, pairs, pair_frames(points, pairs), jax.device_put(columns)
+    )
 
 
 def sample_grasp_rounds(
@@ -247,7 +253,7 @@ def sample_grasp_rounds(
                 prepared.padded_points,
                 prepared.padded_normals,
                 prepared.mask,
-                prepared.padded_voxels,
+                prepared.voxel_columns,
                 prepared.voxel_mask,
                 poses,
                 config.antipodal,

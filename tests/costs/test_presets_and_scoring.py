@@ -65,8 +65,8 @@ def test_mc_cost_is_half_log_of_laplace_counts(scene):
     assert np.allclose(
         np.asarray(both.grasp_costs), np.asarray(scores.grasp_costs) + np.asarray(gq.grasp_costs), atol=1e-4
     )
-    # each estimator of a combined preset gives the very probabilities it gives alone (the scorer keeps XLA from
-    # fusing them into one another: the same numbers, bit for bit)
+    # each estimator of a combined preset gives the very probabilities it gives alone (the scorer keeps XLA
+    # from fusing them into one another on the CPU: the same numbers, bit for bit)
     np.testing.assert_array_equal(
         np.asarray(both.grasp_probs), np.asarray(scores.grasp_probs) * np.asarray(gq.grasp_probs)
     )

@@ -4,7 +4,7 @@ import jax
 import numpy as np
 import pytest
 
-from gpp.geometry.antipodal import DEFAULT_ANTIPODAL
+from gpp.geometry.antipodal import DEFAULT_ANTIPODAL, hand_columns
 from gpp.geometry.cloud import voxel_downsample
 from gpp.geometry.collision import hand_below, hand_collides, hand_collides_batch
 from gpp.geometry.grasps import (
@@ -33,6 +33,14 @@ def test_collision_kernel_matches_numpy_loop(box):
     want = np.array([np_hand_collides(points, pose) for pose in poses])
     assert 10 < want.sum() < 140, "need both colliding and free poses"
     assert np.array_equal(got, want)
+    # the cloud given as its three coordinate columns (the planner's sampler lays them out once per cloud):
+    # the same hand-frame coordinates bit for bit, so the same answers
+    columns = tuple(np.ascontiguousarray(points[:, j], np.float32) for j in range(3))
+    by_columns = jax.jit(lambda p: hand_collides_batch(columns, mask, p))(poses.astype(np.float32))
+    assert np.array_equal(np.asarray(by_columns), want)
+    pose = poses[0].astype(np.float32)
+    for a, b in zip(hand_columns(pose, columns), hand_columns(pose, points.astype(np.float32)), strict=True):
+        assert np.array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_point_in_a_finger_collides_and_in_the_closing_region_does_not():
