@@ -267,7 +267,7 @@ def mc_grasp_counts(
         count = jnp.sum((ok & jnp.any(inside, axis=0)).astype(jnp.int32))
         return count, (cand, left_pool, right_pool)
 
-    points_t, normals_t, mask_t = sample_columns(samples) if columns is None else columns  # 3 x (N, M)...
+    points_t, normals_t, mask_t = sample_columns(samples) if columns is None else columns  # (N, M) each
     counts, selection = jax.vmap(per_grasp)(world_from_hand)
     return (counts, selection) if return_selection else counts
 
