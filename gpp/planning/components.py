@@ -103,37 +103,30 @@ def _chunked(fn: Any, poses: np.ndarray, chunk: int, *args: Any) -> np.ndarray:
     with identities), so that the jitted fn compiles once. -> (B,) bool. Every chunk is dispatched before
     the first answer is read, so an accelerator runs them back to back with one wait instead of one per
     chunk."""
-    out = []
-    for start in range(0, len(poses), chunk):
-        block = poses[start : start + chunk]
-        if len(block) < chunk:
-            padded = np.empty((chunk, 4, 4), np.float32)
-            padded[: len(block)] = block
-            padded[len(block) :] = np.eye(4, dtype=np.float32)
-            block = padded
-        out.append(fn(*args, block))
-    return _answers(out, len(poses))
-
-
-def _answers(out: list[Any], n: int) -> np.ndarray:
-    """The (n,) bool answers of `_chunked`'s dispatched calls, read in order."""
-    return np.concatenate([np.asarray(o) for o in out])[:n] if out else np.zeros(0, bool)
+    return _in_blocks(fn, len(poses), chunk, lambda rows, out: np.copyto(out, poses[rows]), *args)[0]
 
 
 def _built_and_chunked(fn: Any, draws: HandDraws, chunk: int, *args: Any) -> tuple[np.ndarray, np.ndarray]:
-    """`_chunked` on the poses of `draws`, each block of `chunk` built (float32) and dispatched before the
-    next is built, so that an accelerator checks one block while the host builds the next (ours: the
-    mug's 20-iteration plans spent a third of their sampling building hands before the first call).
-    -> ((B,) bool answers, (B, 4, 4) float32 poses, the same numbers as `draws.poses()` rounded)."""
-    n = len(draws)
+    """`_chunked` on the poses of `draws`, each block built (float32) just before it is dispatched, so that
+    an accelerator checks one block while the host builds the next (ours: the mug's 20-iteration plans
+    spent a third of their sampling building hands before the first call). -> ((B,) bool answers,
+    (B, 4, 4) float32 poses, the same numbers as `draws.poses()` rounded)."""
+    return _in_blocks(fn, len(draws), chunk, lambda rows, out: draws.poses(rows, out=out), *args)
+
+
+def _in_blocks(fn: Any, n: int, chunk: int, fill: Any, *args: Any) -> tuple[np.ndarray, np.ndarray]:
+    """fn(*args, block) over n poses in blocks of exactly `chunk` (the last padded with identities), each
+    block's rows written by `fill(rows slice, out (rows, 4, 4) float32)` just before it is dispatched; the
+    answers are read after every block is dispatched. -> ((n,) bool, (n, 4, 4) float32 poses)."""
     poses = np.empty((-(-n // chunk) * chunk, 4, 4), np.float32)
     poses[n:] = np.eye(4, dtype=np.float32)
     out = []
     for start in range(0, n, chunk):
         stop = min(start + chunk, n)
-        draws.poses(slice(start, stop), out=poses[start:stop])
+        fill(slice(start, stop), poses[start:stop])
         out.append(fn(*args, poses[start : start + chunk]))
-    return _answers(out, n), poses[:n]
+    answers = np.concatenate([np.asarray(o) for o in out])[:n] if out else np.zeros(0, bool)
+    return answers, poses[:n]
 
 
 def check_grasp_poses(
@@ -185,8 +178,8 @@ class PreparedCloud(NamedTuple):
     """A cloud as the planner's grasp sampler uses it, built once per object (`prepare_cloud`): the points
     and normals (N, 3) float32, their padded copies and mask, the padded 5 mm collision voxels and mask,
     the sampler's point pairs (P, 2) and their hand frames (`pair_frames`). The padded arrays are jax arrays
-    on the default device, put there once, so that the per-round checks do not transfer them again;
-    voxel_columns: the padded voxels' three (V,) coordinate columns, which the collision checks read
+    on the default device, put there once, so that the per-round checks do not transfer them again; the
+    padded voxels are kept as their three (V,) coordinate columns, which the collision checks read
     (`hand_columns`: 1.3x faster than the (V, 3) rows on the CPU, the same answers)."""
 
     points: np.ndarray
@@ -194,11 +187,10 @@ class PreparedCloud(NamedTuple):
     padded_points: jax.Array
     padded_normals: jax.Array
     mask: jax.Array
-    padded_voxels: jax.Array
+    voxel_columns: tuple[jax.Array, jax.Array, jax.Array]
     voxel_mask: jax.Array
     pairs: np.ndarray
     frames: PairFrames
-    voxel_columns: tuple[jax.Array, jax.Array, jax.Array]
 
 
 def prepare_cloud(
@@ -218,10 +210,8 @@ def prepare_cloud(
         pairs = sampler_pairs(points, normals, rng, config, voxels=voxels)
     pairs = np.asarray(pairs)
     columns = tuple(np.ascontiguousarray(padded_voxels[:, j]) for j in range(3))
-    on_device = jax.device_put((padded_points, padded_normals, mask, padded_voxels, voxel_mask))
-    return PreparedCloud(
-        points, normals, *on_device, pairs, pair_frames(points, pairs), jax.device_put(columns)
-    )
+    on_device = jax.device_put((padded_points, padded_normals, mask, columns, voxel_mask))
+    return PreparedCloud(points, normals, *on_device, pairs, pair_frames(points, pairs))
 
 
 def sample_grasp_rounds(

@@ -122,7 +122,7 @@ def test_checks_that_build_the_hands_block_by_block_keep_the_very_same_grasps():
         def check(poses, needed, fused=fused):
             assert not isinstance(poses, HandDraws)
             args = (prepared.padded_points, prepared.padded_normals, prepared.mask)
-            args += (prepared.padded_voxels, prepared.voxel_mask)
+            args += (np.stack(prepared.voxel_columns, axis=1), prepared.voxel_mask)  # the (V, 3) rows
             return check_grasp_poses(*args, poses, config.antipodal, needed, fused), None
 
         rng = np.random.default_rng(2)
