@@ -80,10 +80,12 @@ def _fmt(value: float) -> str:
 
 def results_table(scores: dict[str, dict[str, dict]]) -> str:
     """Markdown table: per network and split, n, positive rate, accuracy, precision at the threshold,
-    AUROC, ECE, and the paper's accuracy / precision where it reports them."""
+    AUROC, ECE, the largest predicted probability, and the paper's accuracy / precision where it reports
+    them."""
     lines = [
-        "| network | split | n | positive rate | accuracy (paper) | precision@t (paper) | t | AUROC | ECE |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| network | split | n | positive rate | accuracy (paper) | precision@t (paper) | t | AUROC | ECE "
+        "| max P |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for kind, by_split in scores.items():
         for split, s in by_split.items():
@@ -96,7 +98,8 @@ def results_table(scores: dict[str, dict[str, dict]]) -> str:
             )
             lines.append(
                 f"| {kind} | {split} | {s['n']} | {_fmt(s['positive_rate'])} | {acc} | {prec} | "
-                f"{s['threshold']:.2f} | {_fmt(s['auroc'])} | {_fmt(s['ece'])} |"
+                f"{s['threshold']:.2f} | {_fmt(s['auroc'])} | {_fmt(s['ece'])} | "
+                f"{_fmt(s.get('max_probability', float('nan')))} |"
             )
     return "\n".join(lines)
 

@@ -219,10 +219,12 @@ def calibrate(params: SuccessParams, inputs: np.ndarray, labels: np.ndarray) -> 
 
 
 def success_scores(probability: np.ndarray, labels: np.ndarray, threshold: float = 0.95) -> dict:
-    """Accuracy at 0.5, precision/recall at `threshold`, AUROC, ECE (15 bins of P(success)), BCE, counts.
+    """Accuracy at 0.5, precision/recall at `threshold`, AUROC, ECE (15 bins of P(success)), BCE, counts,
+    and the largest predicted probability.
 
     precision_at_threshold is NaN when no sample reaches the threshold (the paper's supplement reports
-    precision at 0.95 on Test-1 and 0.90 on Test-2)."""
+    precision at 0.95 on Test-1 and 0.90 on Test-2); max_probability then says how far the predictions are
+    from it."""
     probability = np.asarray(probability, np.float64)
     labels = np.asarray(labels, bool)
     predicted = probability >= threshold
@@ -238,4 +240,5 @@ def success_scores(probability: np.ndarray, labels: np.ndarray, threshold: float
         "auroc": auroc(probability, labels) if 0 < positives < len(labels) else float("nan"),
         "ece": expected_calibration_error(probability, labels) if len(labels) else float("nan"),
         "bce": binary_nll(probability, labels) if len(labels) else float("nan"),
+        "max_probability": float(probability.max()) if len(labels) else float("nan"),
     }

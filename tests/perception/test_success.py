@@ -297,6 +297,10 @@ def test_success_scores_on_known_predictions():
     assert s["precision_at_threshold"] == pytest.approx(2 / 3)
     assert s["predicted_at_threshold"] == 3
     assert s["auroc"] == pytest.approx(8 / 9)
+    assert s["max_probability"] == pytest.approx(0.99)
+    below = success_scores(p * 0.9, y, 0.95)  # nothing reaches 0.95: precision undefined, max P says why
+    assert np.isnan(below["precision_at_threshold"]) and below["predicted_at_threshold"] == 0
+    assert below["max_probability"] == pytest.approx(0.891)
 
 
 def test_checkpoint_round_trip_and_errors(tmp_path):
@@ -577,3 +581,16 @@ def test_fine_tuning_starts_from_the_given_weights_and_keeps_them_when_no_step_h
     assert record["digest"] == weights_digest(start / "sp_grasp" / "default")
     assert record["metadata"]["recipe"] == "tiny" and "validation_bce" not in record["metadata"]
     assert metadata["validation_bce"][0][0] == 0  # the starting weights were validated
+
+
+def test_results_table_shows_the_largest_probability_where_precision_is_undefined():
+    from gpp.perception.success_eval import results_table
+
+    y = np.array([True, False, False, True])
+    scores = {"grasp": {"test1": success_scores(np.array([0.8, 0.3, 0.1, 0.6]), y, 0.95)}}
+    row = results_table(scores).splitlines()[2]
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[:2] == ["grasp", "test1"]
+    assert cells[5] == "- [0] (0.97)"  # no prediction at 0.95; the paper's precision beside it
+    assert cells[-1] == "0.800"
+    assert len(cells) == len(results_table(scores).splitlines()[0].strip("|").split("|"))
