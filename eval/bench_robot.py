@@ -278,6 +278,7 @@ def main(args: Args) -> int:
     from rich.table import Table
 
     import gpp  # noqa: F401  (XLA flags)
+    from gpp.machine import cpu_model
 
     if args.quick:
         args = dataclasses.replace(
@@ -302,8 +303,6 @@ def main(args: Args) -> int:
         feasibility_result, feasible, q = bench_feasibility(args, scene, rng)
     console.print("motion planning ...")
     motion_result = bench_motion(args, scene, feasible, q, rng)
-
-    from gpp.machine import cpu_model
 
     device = jax.devices()[0]
     table = Table(

@@ -99,7 +99,7 @@ def results_table(scores: dict[str, dict[str, dict]]) -> str:
             lines.append(
                 f"| {kind} | {split} | {s['n']} | {_fmt(s['positive_rate'])} | {acc} | {prec} | "
                 f"{s['threshold']:.2f} | {_fmt(s['auroc'])} | {_fmt(s['ece'])} | "
-                f"{_fmt(s.get('max_probability', float('nan')))} |"
+                f"{_fmt(s['max_probability'])} |"
             )
     return "\n".join(lines)
 
