@@ -406,7 +406,10 @@ def load_dataset(
 def read_shards(
     directory: str | Path, max_shards: int | None, partial: bool, what: str
 ) -> dict[str, np.ndarray]:
-    """Shared reader of sharded datasets (`dataset.json` + `shard_<i>.npz`); `what` names it in errors."""
+    """Shared reader of sharded datasets (`dataset.json` + `shard_<i>.npz`); `what` names it in errors.
+
+    A key that only some shards hold (a field added in a later version, in a dataset resumed across it) is
+    left out: every returned array has a row for every shard read."""
     directory = Path(directory)
     manifest = directory / "dataset.json"
     if not manifest.is_file():
@@ -414,6 +417,7 @@ def read_shards(
     config = json.loads(manifest.read_text())
     count = config["num_shards"] if max_shards is None else min(max_shards, config["num_shards"])
     parts: dict[str, list[np.ndarray]] = {}
+    read = 0
     for index in range(count):
         path = _shard_path(directory, index)
         if not path.is_file():
@@ -426,6 +430,7 @@ def read_shards(
                     parts.setdefault(key, []).append(shard[key])
         except (OSError, ValueError) as error:
             raise GppError(f"cannot read {what} shard {path}: {error}") from error
+        read += 1
     if not parts:
         raise GppError(f"{what} {directory} has no shards yet (run the generator)")
-    return {key: np.concatenate(values) for key, values in parts.items()}
+    return {key: np.concatenate(values) for key, values in parts.items() if len(values) == read}

@@ -152,6 +152,7 @@ def _empty(num_place_points: int) -> dict[str, np.ndarray]:
         "grasp_certainty": np.zeros((0, GRASP_POINTS), np.float32),
         "grasp_label": np.zeros(0, bool),
         "grasp_antipodal": np.zeros(0, bool),
+        "grasp_hits_own": np.zeros(0, bool),
         "grasp_object": np.zeros(0, "<U64"),
         "grasp_category": np.zeros(0, "<U32"),
         "place_inputs": np.zeros((0, num_place_points, 3), np.float32),
@@ -178,7 +179,10 @@ def scene_samples(
     points) of each input row, zeros for an empty region (ours: what an uncertainty-aware network could read
     beside the points; the paper's networks read the points alone); grasp_label (G,) the ground-truth grasp
     judge (exactly one object in the hand, no hand collision with objects / fixtures / table, antipodal on
-    the true shape; the arm is not checked: that is the planner's feasibility test); grasp_antipodal (G,).
+    the true shape; the arm is not checked: that is the planner's feasibility test); grasp_antipodal (G,);
+    grasp_hits_own (G,) the hand touches the grasped object's own true shape (ours, stored since the
+    thirty-first session: with grasp_antipodal it is everything of the judge that the grasp input can show,
+    `gpp.perception.success_eval.oracle_scores`).
     place_inputs (P, 1024, 3) (success.place_encoding); place_certainty (P, 1024) Ubar of each row;
     place_label (P,) physics judge; place_geometric (P,) geometric judge on the true cloud. *_object,
     *_category: the object's name and category.
@@ -222,6 +226,7 @@ def scene_samples(
         for p, n in gt_world
         if len(p)
     ]
+    cloud_of = {gt_id: i for i, gt_id in enumerate(j for j, (p, _) in enumerate(gt_world) if len(p))}
     fixture_bucket = 512 * int(np.ceil(max(len(fixture_points), 1) / 512))
     fixtures = np.concatenate(
         [
@@ -258,12 +263,15 @@ def scene_samples(
             if g:
                 # fixed shapes (poses padded with identities, judged and dropped): one compilation
                 judgement = judge_grasps(judge_clouds, _pad_poses(hands, size), fixtures)
+                # the grasped object alone (hands below the table are not kept, so this is its own shape)
+                own = judge_grasps([judge_clouds[cloud_of[obj.gt_id]]], _pad_poses(hands, size))
                 inputs, count, row_certainty = _grasp_inputs(points, certainty, _pad_poses(hands, size))
                 out["grasp_inputs"].append(np.asarray(inputs)[:g])
                 out["grasp_count"].append(np.asarray(count, np.int32)[:g])
                 out["grasp_certainty"].append(np.asarray(row_certainty, np.float32)[:g])
                 out["grasp_label"].append(np.asarray(judgement.success, bool)[:g])
                 out["grasp_antipodal"].append(np.asarray(judgement.antipodal, bool)[:g])
+                out["grasp_hits_own"].append(np.asarray(own.hand_collision, bool)[:g])
                 out["grasp_object"].append(np.full(g, model.name, "<U64"))
                 out["grasp_category"].append(np.full(g, model.category, "<U32"))
         if config.places_per_object > 0:
@@ -489,7 +497,8 @@ def load_sp_dataset(
     directory: str | Path, max_shards: int | None = None, partial: bool = False
 ) -> dict[str, np.ndarray]:
     """Concatenated shards of an SP dataset directory (allow_pickle=False); errors name the missing file.
-    partial: skip missing shards (a generation stopped by its time budget)."""
+    partial: skip missing shards (a generation stopped by its time budget). Optional fields that not every
+    shard holds (grasp_hits_own: shards written before it was stored) are left out."""
     from gpp.perception.data import read_shards
 
     return read_shards(directory, max_shards, partial, what="SP dataset")

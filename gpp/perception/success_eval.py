@@ -35,6 +35,22 @@ def predict_dataset(params: SuccessParams, data: dict[str, np.ndarray]) -> tuple
     return probabilities(logits, params.config.temperature, gate(params, inputs)), labels
 
 
+def oracle_scores(data: dict[str, np.ndarray], labels: np.ndarray) -> dict:
+    """The object-only oracle of a grasp dataset: the predictor that says "success" exactly for the grasps
+    that are antipodal on the true shape and whose hand does not touch the grasped object (ours).
+
+    That is everything of the grasp judge the grasp network's input (the object's own points in the closing
+    region) can show; the judge's other failures (another object in the hand or against it) are not in
+    it. So its precision on `labels` is about as high as a predictor of that input can be expected to reach
+    at any threshold (on the antipodal label it is 1). {"oracle_precision", "oracle_n"}; NaN and 0 when the
+    dataset does not store grasp_hits_own (shards written before it was) or the oracle selects nothing."""
+    if "grasp_hits_own" not in data or len(labels) == 0:
+        return {"oracle_precision": float("nan"), "oracle_n": 0}
+    selected = np.asarray(data["grasp_antipodal"], bool) & ~np.asarray(data["grasp_hits_own"], bool)
+    precision = float(np.asarray(labels, bool)[selected].mean()) if selected.any() else float("nan")
+    return {"oracle_precision": precision, "oracle_n": int(selected.sum())}
+
+
 def evaluate(
     models: dict[str, SuccessParams],
     datasets: dict[str, dict[str, np.ndarray]],
@@ -52,6 +68,8 @@ def evaluate(
         for split, data in datasets.items():
             probability, labels = predict_dataset(params, data)
             scores[kind][split] = success_scores(probability, labels, THRESHOLDS.get(split, 0.95))
+            if kind == "grasp":
+                scores[kind][split].update(oracle_scores(data, labels))
             curves[kind][split] = (probability, labels)
     table = results_table(scores)
     report = {
@@ -80,12 +98,13 @@ def _fmt(value: float) -> str:
 
 def results_table(scores: dict[str, dict[str, dict]]) -> str:
     """Markdown table: per network and split, n, positive rate, accuracy, precision at the threshold,
-    AUROC, ECE, the largest predicted probability, and the paper's accuracy / precision where it reports
-    them."""
+    AUROC, ECE, the largest predicted probability, the paper's accuracy / precision where it reports
+    them, and for grasp networks the object-only oracle's precision [its count] (`oracle_scores`; "-"
+    where the data do not store what it needs)."""
     lines = [
         "| network | split | n | positive rate | accuracy (paper) | precision@t (paper) | t | AUROC | ECE "
-        "| max P |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| max P | oracle precision |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for kind, by_split in scores.items():
         for split, s in by_split.items():
@@ -99,9 +118,15 @@ def results_table(scores: dict[str, dict[str, dict]]) -> str:
             lines.append(
                 f"| {kind} | {split} | {s['n']} | {_fmt(s['positive_rate'])} | {acc} | {prec} | "
                 f"{s['threshold']:.2f} | {_fmt(s['auroc'])} | {_fmt(s['ece'])} | "
-                f"{_fmt(s['max_probability'])} |"
+                f"{_fmt(s['max_probability'])} | {_oracle(s)} |"
             )
     return "\n".join(lines)
+
+
+def _oracle(s: dict) -> str:
+    if not s.get("oracle_n"):
+        return "-"
+    return f"{_fmt(s['oracle_precision'])} [{s['oracle_n']}]"
 
 
 def _jsonable(value):

@@ -124,7 +124,9 @@ def train_success(
                 f"the SP {model_config.kind} network to fine-tune differs from the config in {differ}: "
                 + ", ".join(f"{f} {getattr(init.config, f)} vs {getattr(model_config, f)}" for f in differ)
             )
-    params = init or init_success(model_config, config.seed)
+    # a fine-tuned network is the start's weights under model_config: its label, gate and dtype settings
+    # are the ones trained for (the start's would otherwise come back with the new weights)
+    params = init.replace(config=model_config) if init is not None else init_success(model_config, config.seed)
     graphdef = params.graphdef
     augment_one = _AUGMENT[(model_config.kind, bool(mirror))]
 

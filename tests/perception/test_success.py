@@ -564,6 +564,11 @@ def test_fine_tuning_starts_from_the_given_weights_and_keeps_them_when_no_step_h
         strict=True,
     ):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # the network comes back under the config it was tuned for: another label sticks (it once kept the start's)
+    relabelled, _ = train_success(
+        dataclasses.replace(config, label="antipodal"), frozen, inputs, labels, init=trained, progress=None
+    )
+    assert relabelled.config.label == "antipodal" and trained.config.label == "judge"
     wider = SuccessConfig.for_kind("grasp", **{**SMALL, "head_widths": (64,)})
     with pytest.raises(GppError, match="head_widths"):
         train_success(wider, frozen, inputs, labels, init=trained, progress=None)
@@ -573,9 +578,10 @@ def test_fine_tuning_starts_from_the_given_weights_and_keeps_them_when_no_step_h
         _fake_sp_split(tmp_path / "data" / split, recipe.data_config(split), rng)
     run_sp_recipe(recipe, tmp_path / "data", tmp_path / "first", progress=False, networks=("grasp",))
     start = tmp_path / "first" / "weights"
-    tuned = dataclasses.replace(recipe, init_weights=str(start))
+    tuned = dataclasses.replace(recipe, init_weights=str(start), grasp_label="antipodal")
     run_sp_recipe(tuned, tmp_path / "data", tmp_path / "second", progress=False, networks=("grasp",))
-    _, metadata = read_success_config(tmp_path / "second" / "weights" / "sp_grasp" / "default")
+    saved, metadata = read_success_config(tmp_path / "second" / "weights" / "sp_grasp" / "default")
+    assert saved.label == "antipodal" and metadata["label"] == "antipodal"  # a judge start, tuned to G_i
     record = metadata["init_weights"]
     assert record["weights"] == str(start)
     assert record["digest"] == weights_digest(start / "sp_grasp" / "default")
@@ -592,5 +598,22 @@ def test_results_table_shows_the_largest_probability_where_precision_is_undefine
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[:2] == ["grasp", "test1"]
     assert cells[5] == "- [0] (0.97)"  # no prediction at 0.95; the paper's precision beside it
-    assert cells[-1] == "0.800"
+    assert cells[-2] == "0.800" and cells[-1] == "-"  # max P; no oracle without grasp_hits_own
     assert len(cells) == len(results_table(scores).splitlines()[0].strip("|").split("|"))
+
+
+def test_the_object_only_oracle_selects_antipodal_grasps_clear_of_their_object():
+    from gpp.perception.success_eval import oracle_scores, results_table
+
+    antipodal = np.array([True, True, True, False, True])
+    hits_own = np.array([False, True, False, False, False])
+    judge = np.array([True, False, False, False, True])  # the third: another object against the hand
+    data = {"grasp_antipodal": antipodal, "grasp_hits_own": hits_own}
+    assert oracle_scores(data, judge) == {"oracle_precision": 2 / 3, "oracle_n": 3}
+    assert oracle_scores(data, antipodal)["oracle_precision"] == 1.0  # exact on the antipodal label
+    older = {"grasp_antipodal": antipodal}  # shards written before grasp_hits_own was stored
+    assert oracle_scores(older, judge)["oracle_n"] == 0
+    scores = {"grasp": {"test1": {**success_scores(np.full(5, 0.5), judge, 0.95), **oracle_scores(data, judge)}}}
+    assert results_table(scores).splitlines()[2].rstrip("|").split("|")[-1].strip() == "0.667 [3]"
+    scores["grasp"]["test1"].update(oracle_scores(older, judge))
+    assert results_table(scores).splitlines()[2].rstrip("|").split("|")[-1].strip() == "-"

@@ -38,6 +38,28 @@ def test_load_errors_name_the_files(tmp_path):
         SPDataConfig(perception="oracle")
 
 
+def _write_sp_shard(directory, index, **fields):
+    from gpp.perception.success_data import _empty
+
+    arrays = {**_empty(8), **fields}
+    np.savez(directory / f"shard_{index:05d}.npz", **arrays)
+
+
+def test_a_field_only_some_shards_hold_is_left_out(tmp_path):
+    """A dataset resumed across the version that added grasp_hits_own: the old shards lack it, so the
+    loaded dataset leaves it out instead of misaligning its rows."""
+    from gpp.perception.success_data import _empty
+
+    (tmp_path / "dataset.json").write_text(json.dumps({"num_shards": 2}))
+    old = {k: v for k, v in _empty(8).items() if k != "grasp_hits_own"}
+    np.savez(tmp_path / "shard_00000.npz", **old)
+    _write_sp_shard(tmp_path, 1)
+    data = load_sp_dataset(tmp_path)
+    assert "grasp_hits_own" not in data and "grasp_antipodal" in data
+    _write_sp_shard(tmp_path, 0)
+    assert "grasp_hits_own" in load_sp_dataset(tmp_path)
+
+
 def test_missing_perception_weights_fail_early(tmp_path):
     config = SPDataConfig(completer=str(tmp_path / "nowhere"), num_shards=1)
     with pytest.raises(GppError, match="config.json"):
@@ -62,6 +84,7 @@ def test_pipeline_samples_are_consistent_and_resume(tmp_path, completer_dir):
     assert data["grasp_inputs"].shape == (n_grasp, 128, 3)
     assert data["place_inputs"].shape == (n_place, TINY_COMPLETER.num_points_out, 3)
     assert not np.any(data["grasp_label"] & ~data["grasp_antipodal"])  # success needs antipodal
+    assert not np.any(data["grasp_label"] & data["grasp_hits_own"])  # and a hand clear of its object
     half = np.asarray(DEFAULT_GRIPPER.closing_half_extents)
     assert np.all(np.abs(data["grasp_inputs"]) <= half + 1e-5)
     np.testing.assert_allclose(data["place_inputs"][:, :, 2].min(axis=1), 0.0, atol=1e-5)
