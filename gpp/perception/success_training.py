@@ -126,7 +126,10 @@ def train_success(
             )
     # a fine-tuned network is the start's weights under model_config: its label, gate and dtype settings
     # are the ones trained for (the start's would otherwise come back with the new weights)
-    params = init.replace(config=model_config) if init is not None else init_success(model_config, config.seed)
+    if init is not None:
+        params = init.replace(config=model_config)
+    else:
+        params = init_success(model_config, config.seed)
     graphdef = params.graphdef
     augment_one = _AUGMENT[(model_config.kind, bool(mirror))]
 

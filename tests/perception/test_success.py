@@ -564,7 +564,7 @@ def test_fine_tuning_starts_from_the_given_weights_and_keeps_them_when_no_step_h
         strict=True,
     ):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    # the network comes back under the config it was tuned for: another label sticks (it once kept the start's)
+    # the network comes back under the config it was tuned for: a new label sticks (the start's came back)
     relabelled, _ = train_success(
         dataclasses.replace(config, label="antipodal"), frozen, inputs, labels, init=trained, progress=None
     )
@@ -613,7 +613,8 @@ def test_the_object_only_oracle_selects_antipodal_grasps_clear_of_their_object()
     assert oracle_scores(data, antipodal)["oracle_precision"] == 1.0  # exact on the antipodal label
     older = {"grasp_antipodal": antipodal}  # shards written before grasp_hits_own was stored
     assert oracle_scores(older, judge)["oracle_n"] == 0
-    scores = {"grasp": {"test1": {**success_scores(np.full(5, 0.5), judge, 0.95), **oracle_scores(data, judge)}}}
+    row = {**success_scores(np.full(5, 0.5), judge, 0.95), **oracle_scores(data, judge)}
+    scores = {"grasp": {"test1": row}}
     assert results_table(scores).splitlines()[2].rstrip("|").split("|")[-1].strip() == "0.667 [3]"
     scores["grasp"]["test1"].update(oracle_scores(older, judge))
     assert results_table(scores).splitlines()[2].rstrip("|").split("|")[-1].strip() == "-"
