@@ -226,7 +226,7 @@ def scene_samples(
         for p, n in gt_world
         if len(p)
     ]
-    cloud_of = {gt_id: i for i, gt_id in enumerate(j for j, (p, _) in enumerate(gt_world) if len(p))}
+    judged_ids = [j for j, (p, _) in enumerate(gt_world) if len(p)]  # the object of each judge cloud
     fixture_bucket = 512 * int(np.ceil(max(len(fixture_points), 1) / 512))
     fixtures = np.concatenate(
         [
@@ -264,7 +264,7 @@ def scene_samples(
                 # fixed shapes (poses padded with identities, judged and dropped): one compilation
                 judgement = judge_grasps(judge_clouds, _pad_poses(hands, size), fixtures)
                 # the grasped object alone (hands below the table are not kept, so this is its own shape)
-                own = judge_grasps([judge_clouds[cloud_of[obj.gt_id]]], _pad_poses(hands, size))
+                own = judge_grasps([judge_clouds[judged_ids.index(obj.gt_id)]], _pad_poses(hands, size))
                 inputs, count, row_certainty = _grasp_inputs(points, certainty, _pad_poses(hands, size))
                 out["grasp_inputs"].append(np.asarray(inputs)[:g])
                 out["grasp_count"].append(np.asarray(count, np.int32)[:g])
