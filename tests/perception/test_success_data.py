@@ -38,26 +38,23 @@ def test_load_errors_name_the_files(tmp_path):
         SPDataConfig(perception="oracle")
 
 
-def _write_sp_shard(directory, index, **fields):
+def _one_sample_shard() -> dict[str, np.ndarray]:
     from gpp.perception.success_data import _empty
 
-    arrays = {**_empty(8), **fields}
-    np.savez(directory / f"shard_{index:05d}.npz", **arrays)
+    return {k: np.zeros((1, *v.shape[1:]), v.dtype) for k, v in _empty(8).items()}
 
 
 def test_a_field_only_some_shards_hold_is_left_out(tmp_path):
     """A dataset resumed across the version that added grasp_hits_own: the old shards lack it, so the
     loaded dataset leaves it out instead of misaligning its rows."""
-    from gpp.perception.success_data import _empty
-
     (tmp_path / "dataset.json").write_text(json.dumps({"num_shards": 2}))
-    old = {k: v for k, v in _empty(8).items() if k != "grasp_hits_own"}
+    old = {k: v for k, v in _one_sample_shard().items() if k != "grasp_hits_own"}
     np.savez(tmp_path / "shard_00000.npz", **old)
-    _write_sp_shard(tmp_path, 1)
+    np.savez(tmp_path / "shard_00001.npz", **_one_sample_shard())
     data = load_sp_dataset(tmp_path)
-    assert "grasp_hits_own" not in data and "grasp_antipodal" in data
-    _write_sp_shard(tmp_path, 0)
-    assert "grasp_hits_own" in load_sp_dataset(tmp_path)
+    assert "grasp_hits_own" not in data and len(data["grasp_antipodal"]) == 2
+    np.savez(tmp_path / "shard_00000.npz", **_one_sample_shard())
+    assert len(load_sp_dataset(tmp_path)["grasp_hits_own"]) == 2
 
 
 def test_missing_perception_weights_fail_early(tmp_path):
