@@ -27,7 +27,8 @@ JUDGE_ANTIPODAL = AntipodalConfig(max_contacts_per_side=96)
 
 class GraspJudgement(NamedTuple):
     """Per grasp (leading axis G): success, objects_in_hand (int), object_index (int, -1 unless exactly
-    one), antipodal (on that object), hand_collision (clouds, obstacles or table), arm_ok."""
+    one), antipodal (on that object), hand_collision (clouds, obstacles or table), arm_ok, object_contact
+    (O,) bool: the hand touches each object's cloud (the clouds' part of hand_collision)."""
 
     success: jnp.ndarray
     objects_in_hand: jnp.ndarray
@@ -35,6 +36,7 @@ class GraspJudgement(NamedTuple):
     antipodal: jnp.ndarray
     hand_collision: jnp.ndarray
     arm_ok: jnp.ndarray
+    object_contact: jnp.ndarray
 
 
 def judge_grasp(
@@ -75,7 +77,7 @@ def judge_grasp(
     ).antipodal & (count == 1)
     arm_ok = jnp.asarray(arm_ok, bool)
     success = (count == 1) & ~collision & antipodal & arm_ok
-    return GraspJudgement(success, count, index, antipodal, collision, arm_ok)
+    return GraspJudgement(success, count, index, antipodal, collision, arm_ok, hits)
 
 
 @functools.partial(jax.jit, static_argnames=("table_z", "config"))

@@ -218,15 +218,14 @@ def scene_samples(
     # Repeat a point up to a size bucket, so that the judge compiles once per bucket, not per scene
     # (a duplicated point changes no judgement).
     bucket = 1024 * int(np.ceil(max(len(p) for p, _ in gt_world) / 1024))
+    judged_ids = [j for j, (p, _) in enumerate(gt_world) if len(p)]  # the object of each judge cloud
     judge_clouds = [
         (
             np.concatenate([p, np.repeat(p[:1], bucket - len(p), 0)]),
             np.concatenate([n, np.repeat(n[:1], bucket - len(n), 0)]),
         )
-        for p, n in gt_world
-        if len(p)
+        for p, n in (gt_world[j] for j in judged_ids)
     ]
-    judged_ids = [j for j, (p, _) in enumerate(gt_world) if len(p)]  # the object of each judge cloud
     fixture_bucket = 512 * int(np.ceil(max(len(fixture_points), 1) / 512))
     fixtures = np.concatenate(
         [
@@ -262,16 +261,16 @@ def scene_samples(
             g = len(hands)
             if g:
                 # fixed shapes (poses padded with identities, judged and dropped): one compilation
-                judgement = judge_grasps(judge_clouds, _pad_poses(hands, size), fixtures)
-                # the grasped object alone (hands below the table are not kept, so this is its own shape)
-                own = judge_grasps([judge_clouds[judged_ids.index(obj.gt_id)]], _pad_poses(hands, size))
-                inputs, count, row_certainty = _grasp_inputs(points, certainty, _pad_poses(hands, size))
+                padded = _pad_poses(hands, size)
+                judgement = judge_grasps(judge_clouds, padded, fixtures)
+                inputs, count, row_certainty = _grasp_inputs(points, certainty, padded)
+                own = np.asarray(judgement.object_contact)[:g, judged_ids.index(obj.gt_id)]
                 out["grasp_inputs"].append(np.asarray(inputs)[:g])
                 out["grasp_count"].append(np.asarray(count, np.int32)[:g])
                 out["grasp_certainty"].append(np.asarray(row_certainty, np.float32)[:g])
                 out["grasp_label"].append(np.asarray(judgement.success, bool)[:g])
                 out["grasp_antipodal"].append(np.asarray(judgement.antipodal, bool)[:g])
-                out["grasp_hits_own"].append(np.asarray(own.hand_collision, bool)[:g])
+                out["grasp_hits_own"].append(own.astype(bool))
                 out["grasp_object"].append(np.full(g, model.name, "<U64"))
                 out["grasp_category"].append(np.full(g, model.category, "<U32"))
         if config.places_per_object > 0:

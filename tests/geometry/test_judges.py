@@ -28,9 +28,11 @@ def test_grasp_judge_cases():
     # a second object under a finger: collision
     hit = judge_grasps([box, _shifted(small, [0.046, 0.0, 0.0])], across[None], table_z=table_z)
     assert bool(hit.hand_collision[0]) and not bool(hit.success[0])
+    assert np.asarray(hit.object_contact).tolist() == [[False, True]]  # the second object is touched
     # the table above the lowest finger edge (5 mm below the hand origin here)
     low = judge_grasps([box], across[None], table_z=-0.003)
     assert bool(low.hand_collision[0]) and not bool(low.success[0])
+    assert not bool(low.object_contact[0, 0])  # the table is no object
     # arm in collision according to the robot module
     arm = judge_grasps([box], across[None], arm_ok=np.array([False]), table_z=table_z)
     assert not bool(arm.success[0]) and bool(arm.antipodal[0])
