@@ -30,7 +30,12 @@ from gpp.perception.success import (
     resolve_compute_dtype,
     with_compute_dtype,
 )
-from gpp.perception.success_data import generate_sp_datasets, load_sp_dataset
+from gpp.perception.success_data import (
+    check_grasp_samples,
+    generate_sp_datasets,
+    load_sp_dataset,
+    select_grasp_samples,
+)
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_recipes import SPLITS, get_recipe
 
@@ -47,6 +52,9 @@ class Args:
     # score the grasp network against this label instead of its own (config.label): judge (the simulator's
     # grasp judge) or antipodal (the antipodal part alone), e.g. an antipodal-trained network on the judge's
     grasp_label: str | None = None
+    # score the grasp network on these grasps of each dataset: all, or obstacle_free (those the planner's hand
+    # test at the object's pose lets through, `gpp.perception.success_data.GRASP_SAMPLES`)
+    grasp_samples: str = "all"
     # compute dtype of the networks (auto, float32, bfloat16): "auto" scores them as the planner's sp cost
     # does by default (bfloat16 on a CPU with bfloat16 units, `resolve_compute_dtype`)
     compute_dtype: str = "float32"
@@ -85,6 +93,7 @@ def main(args: Args) -> int:
         recipe = get_recipe("full", shards=args.generate_shards)
         generate_sp_datasets([(args.data_dir / s, recipe.data_config(s)) for s in SPLITS], args.workers)
     check_kinds(args.networks)
+    check_grasp_samples(args.grasp_samples)
     dtype = resolve_compute_dtype(args.compute_dtype)  # unknown names -> GppError naming the choices
     models = {k: load_success(args.weights / f"sp_{k}" / "default", k) for k in args.networks}
     models = {k: with_compute_dtype(params, dtype) for k, params in models.items()}
@@ -94,7 +103,11 @@ def main(args: Args) -> int:
     datasets = {}
     for split in ("train", "test1", "test2"):
         try:
-            datasets[split] = load_sp_dataset(args.data_dir / split, partial=True)
+            datasets[split] = select_grasp_samples(
+                load_sp_dataset(args.data_dir / split, partial=True),
+                args.grasp_samples,
+                str(args.data_dir / split),
+            )
         except GppError as error:
             print(f"skipping {split}: {error}")
     if not datasets:

@@ -24,12 +24,15 @@ class Args:
     out: Path = WEIGHTS_DIR  # writes OUT/sp_grasp/<set> and OUT/sp_place/<set>
     weights: str = "default"  # the SP weight set to refit (gpp.perception.success.SP_WEIGHT_SETS)
     task: str = "packing"
+    # the grasps the grasp network is calibrated on: all, or obstacle_free (those the planner's hand test at
+    # the object's pose lets through: the grasps the sp cost compares; data generated since it is stored)
+    grasp_samples: str = "all"
 
 
 def main(args: Args) -> int:
     from gpp.perception.success_recipes import recalibrate_sp_set
 
-    records = recalibrate_sp_set(args.data_dir, args.out, args.weights, args.task)
+    records = recalibrate_sp_set(args.data_dir, args.out, args.weights, args.task, args.grasp_samples)
     for kind, record in records.items():
         print(
             f"{kind}: T {record['previous_temperature']:.3f} -> {record['temperature']:.3f} on "

@@ -36,6 +36,9 @@ class Args:
     place_steps: int | None = None
     # what the grasp network predicts: judge (the simulator's grasp judge) or antipodal (the paper's G_i)
     grasp_label: str | None = None
+    # ours: the grasps trained, calibrated and scored on: all, or obstacle_free (those the planner's hand test
+    # at the object's pose lets through: the grasps its sp cost compares; data generated since it is stored)
+    grasp_samples: str | None = None
     networks: tuple[str, ...] = ("grasp", "place")  # the networks to train (e.g. only grasp)
     # ours: the networks also read each input point's completion certainty (data generated since it is stored)
     certainty_input: bool = False
@@ -58,6 +61,7 @@ def recipe_from_args(args: Args) -> SPRecipe:
             ("grasps_per_object", args.grasps_per_object),
             ("places_per_object", args.places_per_object),
             ("grasp_label", args.grasp_label),
+            ("grasp_samples", args.grasp_samples),
             ("certainty_input", args.certainty_input or None),
             ("mirror_augment", args.mirror_augment or None),
             ("init_weights", args.init_weights),

@@ -227,6 +227,38 @@ def _observed_normals_kernel(points: jax.Array, mask: jax.Array, k: int) -> jax.
 _OBSERVED_NORMALS = jax.jit(_observed_normals_kernel, static_argnames=("k",))
 
 
+def _kept_completion(
+    obj: PerceivedObject,
+    depth: np.ndarray,
+    world_from_camera: np.ndarray,
+    camera: CameraConfig,
+    config: FusionConfig,
+) -> np.ndarray:
+    """(M,) bool: the completed points `fuse_observation` keeps (not in seen-empty space, not within
+    config.observed_radius of a sensed point)."""
+    completed = np.asarray(obj.completion_points, np.float64)
+    carved = in_seen_free_space(completed, depth, world_from_camera, camera, config)
+    near, _ = cKDTree(np.asarray(obj.segment_points, np.float64)).query(
+        completed, distance_upper_bound=config.observed_radius
+    )
+    return ~carved & ~np.isfinite(near)
+
+
+def fused_support(
+    obj: PerceivedObject,
+    depth: np.ndarray,
+    world_from_camera: np.ndarray,
+    camera: CameraConfig,
+    config: FusionConfig = DEFAULT_FUSION,
+) -> np.ndarray:
+    """(K, 3) world [m]: every point `fuse_observation` draws its cloud from (the kept completion and all the
+    sensed points), without its random draws: a deterministic stand-in for an object's planning cloud where
+    only the space it occupies matters (obstacles, voxelised at 1 cm)."""
+    keep = _kept_completion(obj, depth, world_from_camera, camera, config)
+    completed = np.asarray(obj.completion_points, np.float64)
+    return np.concatenate([completed[keep], np.asarray(obj.segment_points, np.float64).reshape(-1, 3)])
+
+
 def fuse_observation(
     obj: PerceivedObject,
     completion_normals: np.ndarray,
@@ -249,9 +281,7 @@ def fuse_observation(
     """
     completed = np.asarray(obj.completion_points, np.float64)
     sensed = np.asarray(obj.segment_points, np.float64)
-    carved = in_seen_free_space(completed, depth, world_from_camera, camera, config)
-    near, _ = cKDTree(sensed).query(completed, distance_upper_bound=config.observed_radius)
-    keep = ~carved & ~np.isfinite(near)
+    keep = _kept_completion(obj, depth, world_from_camera, camera, config)
     n_sensed = min(len(sensed), max(0, len(completed) - int(keep.sum())))
     pick = np.sort(rng.choice(len(sensed), n_sensed, replace=False))
     viewpoint = np.asarray(world_from_camera, np.float64)[:3, 3]

@@ -11,6 +11,7 @@ trained probabilities can be calibrated by a temperature). Shards are atomic .np
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import multiprocessing
 import os
@@ -28,6 +29,7 @@ from gpp.geometry.antipodal import closing_region_input
 from gpp.geometry.grasps import GraspSamplerConfig
 from gpp.geometry.gripper import DEFAULT_GRIPPER
 from gpp.perception.success import GRASP_POINTS, place_encoding
+from gpp.robot.collision import CollisionConfig, closing_region_empty, hand_collision_free, make_obstacles
 
 PERCEPTION_MODES = ("full", "gt_segmentation")
 FORMAT_VERSION = 1
@@ -136,6 +138,18 @@ def _below_table(poses: jax.Array) -> jax.Array:
     return jax.vmap(lambda pose: hand_below(pose, frames.TABLE_Z))(poses)
 
 
+@functools.partial(jax.jit, static_argnames="config")
+def _hands_clear(poses: jax.Array, obstacles: jax.Array, config: CollisionConfig) -> jax.Array:
+    """(G,) the planner's hand test of each pose (`gpp.robot.feasibility`'s closing region and hand checks,
+    without IK and the arm): no obstacle point in the closing region, the gripper clear of obstacles,
+    table and packing box."""
+
+    def one(pose: jax.Array) -> jax.Array:
+        return closing_region_empty(pose, obstacles, config) & hand_collision_free(pose, obstacles, config)
+
+    return jax.vmap(one)(poses)
+
+
 def _pad_poses(poses: np.ndarray, size: int) -> np.ndarray:
     out = np.tile(np.eye(4, dtype=np.float32), (size, 1, 1))
     out[: len(poses)] = poses
@@ -153,6 +167,7 @@ def _empty(num_place_points: int) -> dict[str, np.ndarray]:
         "grasp_label": np.zeros(0, bool),
         "grasp_antipodal": np.zeros(0, bool),
         "grasp_hits_own": np.zeros(0, bool),
+        "grasp_obstacle_free": np.zeros(0, bool),
         "grasp_object": np.zeros(0, "<U64"),
         "grasp_category": np.zeros(0, "<U32"),
         "place_inputs": np.zeros((0, num_place_points, 3), np.float32),
@@ -182,7 +197,10 @@ def scene_samples(
     the true shape; the arm is not checked: that is the planner's feasibility test); grasp_antipodal (G,);
     grasp_hits_own (G,) the hand touches the grasped object's own true shape (ours, stored since the
     thirty-first session: with grasp_antipodal it is everything of the judge that the grasp input can show,
-    `gpp.perception.success_eval.oracle_scores`).
+    `gpp.perception.success_eval.oracle_scores`); grasp_obstacle_free (G,) the hand passes the planner's
+    own test at the object's current pose against what the planner sees as obstacles (the fixtures' and
+    other views' points and the other perceived objects' clouds: `_hands_clear`), i.e. the grasp is one the
+    planner could score (ours, stored since the thirty-second session).
     place_inputs (P, 1024, 3) (success.place_encoding); place_certainty (P, 1024) Ubar of each row;
     place_label (P,) physics judge; place_geometric (P,) geometric judge on the true cloud. *_object,
     *_category: the object's name and category.
@@ -191,7 +209,7 @@ def scene_samples(
     from gpp.geometry.judges import judge_grasps
     from gpp.geometry.physics_stability import judge_placements_physics
     from gpp.geometry.placements import is_stable_geometric, sample_temporary_places
-    from gpp.perception.pipeline import perceive
+    from gpp.perception.pipeline import fused_support, perceive
     from gpp.sensor.camera import reference_clouds
     from gpp.sensor.ground_truth import ground_truth_cloud
     from gpp.transforms import np_apply
@@ -246,7 +264,16 @@ def scene_samples(
         camera = CameraConfig()
         world_from_camera = camera_views(scene.task, camera)[0].world_from_camera  # the workspace view
         depth = depth_image(np.asarray(cloud.points, np.float64)[first], world_from_camera, camera)
-    for obj in perceived:
+    # What the planner's feasibility test sees besides the grasped object (gpp.evaluation.episodes): the
+    # fixtures' points, the other views' points, and every other perceived object's cloud (here the points
+    # its planning cloud is drawn from, without the draws, so that the samples' random stream is unchanged).
+    others = [fixture_points, np.asarray(cloud.points, np.float64)[~first & (np.asarray(cloud.ids) >= 0)]]
+    supports = [
+        fused_support(o, depth, world_from_camera, camera) if depth is not None else o.completion_points
+        for o in perceived
+    ]
+    hand_config = CollisionConfig(packing_box=scene.task == "packing")
+    for index, obj in enumerate(perceived):
         if obj.gt_id < 0 or len(gt[obj.gt_id][0]) == 0:
             continue
         model = scene.objects[obj.gt_id]
@@ -265,12 +292,15 @@ def scene_samples(
                 judgement = judge_grasps(judge_clouds, padded, fixtures)
                 inputs, count, row_certainty = _grasp_inputs(points, certainty, padded)
                 own = np.asarray(judgement.object_contact)[:g, judged_ids.index(obj.gt_id)]
+                obstacles = make_obstacles(others + [c for j, c in enumerate(supports) if j != index])
+                clear = np.asarray(_hands_clear(padded, obstacles, hand_config))[:g]
                 out["grasp_inputs"].append(np.asarray(inputs)[:g])
                 out["grasp_count"].append(np.asarray(count, np.int32)[:g])
                 out["grasp_certainty"].append(np.asarray(row_certainty, np.float32)[:g])
                 out["grasp_label"].append(np.asarray(judgement.success, bool)[:g])
                 out["grasp_antipodal"].append(np.asarray(judgement.antipodal, bool)[:g])
                 out["grasp_hits_own"].append(own.astype(bool))
+                out["grasp_obstacle_free"].append(clear.astype(bool))
                 out["grasp_object"].append(np.full(g, model.name, "<U64"))
                 out["grasp_category"].append(np.full(g, model.category, "<U32"))
         if config.places_per_object > 0:
@@ -501,3 +531,31 @@ def load_sp_dataset(
     from gpp.perception.data import read_shards
 
     return read_shards(directory, max_shards, partial, what="SP dataset")
+
+
+# Which of a dataset's grasps the networks are trained, calibrated and scored on (ours): "all" of them, or
+# "obstacle_free", those the planner's own test at the object's current pose lets through
+# (grasp_obstacle_free: the samples of the planner's sp cost, which only compares feasible grasps).
+GRASP_SAMPLES = ("all", "obstacle_free")
+
+
+def check_grasp_samples(samples: str) -> None:
+    """GppError naming the choices unless `samples` is one of GRASP_SAMPLES."""
+    if samples not in GRASP_SAMPLES:
+        raise unknown_name("SP grasp samples", samples, GRASP_SAMPLES)
+
+
+def select_grasp_samples(data: dict[str, np.ndarray], samples: str, where: str = "the dataset") -> dict:
+    """The dataset with only the grasps of `samples` (GRASP_SAMPLES) kept in its grasp_* fields (the place
+    fields unchanged). GppError naming the choices for an unknown name, and naming `where` when its shards
+    were written before grasp_obstacle_free was stored."""
+    check_grasp_samples(samples)
+    if samples == "all":
+        return data
+    if "grasp_obstacle_free" not in data:
+        raise GppError(
+            f"{where} has no grasp_obstacle_free field (shards written before the thirty-second session, or "
+            "a mix): generate it again to select the obstacle-free grasps, or use grasp samples 'all'"
+        )
+    keep = np.asarray(data["grasp_obstacle_free"], bool)
+    return {k: (v[keep] if k.startswith("grasp_") else v) for k, v in data.items()}

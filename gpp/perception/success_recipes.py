@@ -25,7 +25,13 @@ from gpp.perception.success import (
     save_success,
     sp_weight_paths,
 )
-from gpp.perception.success_data import SPDataConfig, generate_sp_datasets, load_sp_dataset
+from gpp.perception.success_data import (
+    SPDataConfig,
+    check_grasp_samples,
+    generate_sp_datasets,
+    load_sp_dataset,
+    select_grasp_samples,
+)
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_training import calibrate, train_success
 from gpp.perception.training import TrainConfig
@@ -58,6 +64,9 @@ class SPRecipe:
     # what the grasp network learns to predict (`gpp.perception.success.LABELS`): "judge", the simulator's
     # grasp judge (the SP issue's label), or "antipodal", the antipodal part alone (the paper's G_i)
     grasp_label: str = "judge"
+    # ours: which grasps of the datasets the grasp network is trained, calibrated and scored on
+    # (success_data.GRASP_SAMPLES): "all", or "obstacle_free" (those the planner's hand test lets through)
+    grasp_samples: str = "all"
     # both networks also read each input point's completion certainty (`SuccessConfig.certainty_input`, ours)
     certainty_input: bool = False
     # ours: augment training with the mirror x -> -x too (success_training.train_success's `mirror`)
@@ -186,6 +195,7 @@ def run_sp_recipe(
     out_dir/eval/ (report.json, table.md, reliability PNGs). train_seconds: time budget of each network's
     training. Returns the report."""
     check_kinds(networks)
+    check_grasp_samples(recipe.grasp_samples)  # an unknown name fails here, before the data
     # checked before the data: an unknown label fails here, not after an hour of generation
     grasp_model = dataclasses.replace(
         recipe.grasp_model, label=recipe.grasp_label, certainty_input=recipe.certainty_input
@@ -196,7 +206,12 @@ def run_sp_recipe(
     jobs = [(data_dir / split, recipe.data_config(split)) for split in SPLITS]
     generate_sp_datasets(jobs, workers, progress, recipe.data_budget_s)
     data_seconds = time.perf_counter() - start
-    datasets = {split: load_sp_dataset(data_dir / split, partial=True) for split in SPLITS}
+    datasets = {
+        split: select_grasp_samples(
+            load_sp_dataset(data_dir / split, partial=True), recipe.grasp_samples, str(data_dir / split)
+        )
+        for split in SPLITS
+    }
     counts = {s: {k: int(len(d[f"{k}_label"])) for k in ("grasp", "place")} for s, d in datasets.items()}
     if progress:
         print(f"SP data ({data_seconds:.0f} s): {counts}")
@@ -254,6 +269,7 @@ def run_sp_recipe(
             "train_samples": counts["train"][kind],
             "val_samples": counts["val"][kind],
             "label": model_config.label,
+            "grasp_samples": recipe.grasp_samples if kind == "grasp" else None,
             "train_positive_rate": float(labels.mean()),
             "steps": info["steps"],
             "selected_step": info.get("selected_step"),
@@ -277,17 +293,23 @@ def run_sp_recipe(
 
 
 def recalibrate_sp_set(
-    data_dir: str | Path, out_dir: str | Path, weights: str = "default", task: str = "packing"
+    data_dir: str | Path,
+    out_dir: str | Path,
+    weights: str = "default",
+    task: str = "packing",
+    grasp_samples: str = "all",
 ) -> dict:
     """Refit the temperature of both networks of a shipped SP weight set (SP_WEIGHT_SETS) on the SP dataset
     in data_dir (held-out samples of the train split, e.g. a `val` split generated with newer perception
     weights: the label rates move with the perception, and with them the calibration), without retraining.
     Writes out_dir/sp_<kind>/<set> (the parameters unchanged; config.json's temperature refitted, the
-    previous one and the data kept in its metadata under "recalibration"). Returns {kind: that record}."""
+    previous one and the data kept in its metadata under "recalibration"). grasp_samples: the grasps the grasp
+    network is calibrated on (success_data.GRASP_SAMPLES). Returns {kind: that record}."""
     from gpp.perception.success import WEIGHT_DIRS, default_sp_weights
 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    dataset = load_sp_dataset(data_dir)
+    check_grasp_samples(grasp_samples)
+    dataset = select_grasp_samples(load_sp_dataset(data_dir), grasp_samples, str(data_dir))
     source = json.loads((data_dir / "dataset.json").read_text())
     if source.get("split") != "train":
         raise GppError(
@@ -306,6 +328,7 @@ def recalibrate_sp_set(
         record = {
             "data": source,
             "samples": int(len(labels)),
+            "grasp_samples": grasp_samples if kind == "grasp" else None,
             "positive_rate": float(labels.mean()),
             "previous_temperature": params.config.temperature,
             "temperature": refitted.config.temperature,

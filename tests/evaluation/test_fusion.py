@@ -8,6 +8,7 @@ from gpp.perception.pipeline import (
     PerceivedObject,
     depth_image,
     fuse_observation,
+    fused_support,
     in_seen_free_space,
 )
 from gpp.sensor.camera import CameraConfig, camera_views, pixel_rays
@@ -87,6 +88,11 @@ def test_fusion_drops_seen_empty_space_and_replaces_seen_surface_by_sensed_point
     assert 0.35 < sensed.mean() < 0.65
     np.testing.assert_allclose(np.abs(fused.normals[sensed, 2]), 1.0, atol=1e-3)
     assert np.all(fused.normals[sensed, 2] > 0)  # oriented towards the camera
+    # fused_support: every point the fused cloud draws from (no floating point), without the draws
+    support = fused_support(obj, depth, WORLD_FROM_CAMERA, CAMERA)
+    assert len(support) == 300 + len(patch) and not np.any(support[:, 2] > TOP + 0.01)
+    rows = {tuple(p) for p in np.round(support, 6)}
+    assert all(tuple(p) in rows for p in np.round(np.asarray(fused.points, np.float64), 6))
 
 
 def test_gt_seg_episodes_plan_on_fused_clouds_and_raw_completions_on_request(tmp_path):

@@ -1,6 +1,7 @@
 """eval/success_prediction.py scores the networks named by --networks, each on its own label unless
 --grasp-label names the other one."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -22,6 +23,7 @@ def _dataset(directory, rng, n=40):
         grasp_inputs=rng.normal(0, 0.02, (n, 128, 3)).astype(np.float32),
         grasp_label=antipodal & (rng.random(n) < 0.3),
         grasp_antipodal=antipodal,
+        grasp_obstacle_free=rng.random(n) < 0.5,
         place_inputs=np.zeros((0, 64, 3), np.float32),
         place_label=np.zeros(0, bool),
     )
@@ -55,6 +57,29 @@ def test_grasp_network_scored_on_its_own_label_or_the_named_one(tmp_path):
     assert want["antipodal"] != pytest.approx(want["judge"])
     with pytest.raises(GppError, match="valid SP networks"):
         script.main(script.Args(data_dir=tmp_path / "data", weights=tmp_path / "weights", networks=("hand",)))
+
+
+def test_grasp_samples_obstacle_free_scores_only_those_grasps(tmp_path):
+    script = load_eval_script("success_prediction")
+    rng = np.random.default_rng(10)
+    for split in ("test1", "test2"):
+        _dataset(tmp_path / "data" / split, rng)
+    save_success(
+        tmp_path / "weights" / "sp_grasp" / "default",
+        init_success(SuccessConfig.for_kind("grasp", **SMALL), 5),
+    )
+    data = np.load(tmp_path / "data" / "test1" / "shard_00000.npz")
+    free = data["grasp_obstacle_free"]
+    args = script.Args(
+        data_dir=tmp_path / "data", weights=tmp_path / "weights", out=tmp_path / "out", networks=("grasp",),
+        grasp_samples="obstacle_free",
+    )  # fmt: skip
+    assert script.main(args) == 0
+    scores = json.loads((tmp_path / "out" / "report.json").read_text())["scores"]["grasp"]["test1"]
+    assert scores["n"] == int(free.sum()) < len(free)
+    assert scores["positive_rate"] == pytest.approx(data["grasp_label"][free].mean())
+    with pytest.raises(GppError, match="valid SP grasp samples"):
+        script.main(dataclasses.replace(args, grasp_samples="feasible"))
 
 
 def test_the_networks_are_scored_in_the_named_compute_dtype(tmp_path):

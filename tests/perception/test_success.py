@@ -367,6 +367,20 @@ def test_recalibrating_a_weight_set_refits_only_the_temperatures(tmp_path, monke
         assert metadata["recalibration"]["previous_temperature"] == old.config.temperature
         assert metadata["recalibration"]["samples"] == len(labels)
         assert weights_digest(out / f"sp_{kind}" / "default") != before[kind]
+    # calibrated on the obstacle-free grasps only (the place network on all its samples as before)
+    with pytest.raises(GppError, match="no grasp_obstacle_free"):
+        recalibrate_sp_set(data, out, grasp_samples="obstacle_free")
+    free = rng.random(40) < 0.5
+    np.savez(data / "shard_00000.npz", **arrays, grasp_obstacle_free=free)
+    records = recalibrate_sp_set(data, tmp_path / "free", grasp_samples="obstacle_free")
+    old = success.load_success(shipped / "sp_grasp" / "default")
+    inputs, labels = arrays["grasp_inputs"][free], arrays["grasp_label"][free]
+    kept = gate(old, inputs)
+    expected = fit_temperature(success_logits(old, inputs[kept]), labels[kept])
+    assert records["grasp"]["temperature"] == pytest.approx(expected)
+    assert records["grasp"]["samples"] == int(free.sum())
+    assert records["grasp"]["grasp_samples"] == "obstacle_free"
+    assert records["place"]["samples"] == 24
     (data / "dataset.json").write_text(json.dumps({"split": "test1", "num_shards": 1}))
     with pytest.raises(GppError, match="held-out samples of the train"):
         recalibrate_sp_set(data, out)
@@ -400,6 +414,7 @@ def _fake_sp_split(directory, config, rng, n_grasp=48, n_place=12):
             grasp_inputs=rng.normal(0, 0.02, (n_grasp, 128, 3)).astype(np.float32),
             grasp_label=antipodal & (rng.random(n_grasp) < 0.3),
             grasp_antipodal=antipodal,
+            grasp_obstacle_free=rng.random(n_grasp) < 0.5,
             place_inputs=rng.normal(0, 0.05, (n_place, 64, 3)).astype(np.float32),
             place_label=rng.random(n_place) < 0.4,
         )
@@ -430,6 +445,30 @@ def test_a_grasp_network_of_the_antipodal_label_trains_and_scores_on_it(tmp_path
         run_sp_recipe(recipe, tmp_path / "data", tmp_path / "out", progress=False, networks=("hand",))
     with pytest.raises(GppError, match="antipodal, judge"):  # before any data is read or generated
         run_sp_recipe(get_recipe("tiny", grasp_label="stable"), tmp_path / "none", tmp_path / "out")
+    assert not (tmp_path / "none").exists()
+
+
+def test_a_grasp_network_of_the_obstacle_free_grasps_trains_and_scores_on_them(tmp_path):
+    from gpp.perception.success import read_success_config
+    from gpp.perception.success_data import load_sp_dataset
+    from gpp.perception.success_recipes import SPLITS, get_recipe, run_sp_recipe
+
+    recipe = get_recipe("tiny", grasp_samples="obstacle_free")
+    rng = np.random.default_rng(5)
+    for split in SPLITS:
+        _fake_sp_split(tmp_path / "data" / split, recipe.data_config(split), rng)
+    report = run_sp_recipe(recipe, tmp_path / "data", tmp_path / "out", progress=False)
+    _, metadata = read_success_config(tmp_path / "out" / "weights" / "sp_grasp" / "default")
+    train = load_sp_dataset(tmp_path / "data" / "train")
+    free = train["grasp_obstacle_free"]
+    assert metadata["grasp_samples"] == "obstacle_free"
+    assert metadata["train_samples"] == int(free.sum()) < len(free)
+    assert metadata["train_positive_rate"] == pytest.approx(train["grasp_label"][free].mean())
+    test1 = load_sp_dataset(tmp_path / "data" / "test1")
+    assert report["scores"]["grasp"]["test1"]["n"] == int(test1["grasp_obstacle_free"].sum())
+    assert report["scores"]["place"]["test1"]["n"] == len(test1["place_label"])  # places: every sample
+    with pytest.raises(GppError, match="all, obstacle_free"):  # before any data is read or generated
+        run_sp_recipe(get_recipe("tiny", grasp_samples="kept"), tmp_path / "none", tmp_path / "out")
     assert not (tmp_path / "none").exists()
 
 

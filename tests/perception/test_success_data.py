@@ -9,7 +9,12 @@ from gpp.errors import GppError
 from gpp.geometry.gripper import DEFAULT_GRIPPER
 from gpp.perception.checkpoint import save_checkpoint
 from gpp.perception.completion import CompletionConfig, init_completer
-from gpp.perception.success_data import SPDataConfig, generate_sp_dataset, load_sp_dataset
+from gpp.perception.success_data import (
+    SPDataConfig,
+    generate_sp_dataset,
+    load_sp_dataset,
+    select_grasp_samples,
+)
 
 TINY_COMPLETER = CompletionConfig(
     num_points_in=128,
@@ -57,6 +62,41 @@ def test_a_field_only_some_shards_hold_is_left_out(tmp_path):
     assert len(load_sp_dataset(tmp_path)["grasp_hits_own"]) == 2
 
 
+def test_obstacle_free_grasp_samples_keep_the_grasp_rows_of_the_field_only():
+    data = {k: np.concatenate([v, v, v]) for k, v in _one_sample_shard().items()}
+    data["grasp_obstacle_free"] = np.array([True, False, True])
+    data["grasp_count"] = np.array([5, 6, 7], np.int32)
+    chosen = select_grasp_samples(data, "obstacle_free")
+    np.testing.assert_array_equal(chosen["grasp_count"], [5, 7])
+    assert all(len(v) == 2 for k, v in chosen.items() if k.startswith("grasp_"))
+    assert len(chosen["place_label"]) == 3  # the place rows are not grasps
+    assert select_grasp_samples(data, "all") is data
+    with pytest.raises(GppError, match="all, obstacle_free"):
+        select_grasp_samples(data, "feasible")
+    del data["grasp_obstacle_free"]
+    with pytest.raises(GppError, match="data/sp20/test1 has no grasp_obstacle_free"):
+        select_grasp_samples(data, "obstacle_free", "data/sp20/test1")
+
+
+def test_hand_test_rejects_a_hand_around_an_obstacle_point():
+    """_hands_clear is the planner's hand test: a point between the fingers (closing region) or in a
+    finger fails it; the same hand with the point far away, or high above the table, passes."""
+    from gpp.perception.success_data import _hands_clear
+    from gpp.robot.collision import CollisionConfig, make_obstacles
+
+    hand = np.eye(4, dtype=np.float32)
+    hand[:3, 3] = [-0.4, 0.0, 0.3]
+    config = CollisionConfig(packing_box=False)
+    inside = make_obstacles([hand[None, :3, 3].astype(np.float64)])
+    far = make_obstacles([np.array([[0.5, 0.5, 0.5]])])
+    clear = np.asarray(_hands_clear(np.stack([hand, hand]), np.concatenate([inside, far]), config))
+    assert not clear.any()
+    assert np.asarray(_hands_clear(hand[None], far, config)).all()
+    low = hand.copy()
+    low[2, 3] = -0.2  # the fingers in the table
+    assert not np.asarray(_hands_clear(low[None], far, config)).any()
+
+
 def test_missing_perception_weights_fail_early(tmp_path):
     config = SPDataConfig(completer=str(tmp_path / "nowhere"), num_shards=1)
     with pytest.raises(GppError, match="config.json"):
@@ -82,6 +122,9 @@ def test_pipeline_samples_are_consistent_and_resume(tmp_path, completer_dir):
     assert data["place_inputs"].shape == (n_place, TINY_COMPLETER.num_points_out, 3)
     assert not np.any(data["grasp_label"] & ~data["grasp_antipodal"])  # success needs antipodal
     assert not np.any(data["grasp_label"] & data["grasp_hits_own"])  # and a hand clear of its object
+    # the planner's hand test against the other objects' completions and the fixtures: stored, and it
+    # rejects some grasps the judge (the true shapes) accepts or not alike
+    assert data["grasp_obstacle_free"].dtype == bool and len(data["grasp_obstacle_free"]) == n_grasp
     half = np.asarray(DEFAULT_GRIPPER.closing_half_extents)
     assert np.all(np.abs(data["grasp_inputs"]) <= half + 1e-5)
     np.testing.assert_allclose(data["place_inputs"][:, :, 2].min(axis=1), 0.0, atol=1e-5)
