@@ -8,8 +8,9 @@
 # refused). The datasets interleave by their fraction done, so with one-shard test sets ("--shards N V 1 1": the
 # tests are scored on the CPU on one's own test data afterwards) their shard comes only once half the train
 # shards exist; before that the training stops with "has no shards yet" (resume with more SP_DATA_S).
-# Each variant "recipe[:mirror]" (SP_VARIANTS, default "full narrow") trains both networks for
-# SP_TRAIN_S seconds each and lands under /tmp/spv/<recipe>[_mirror]/weights on the machine. Back under $OUT:
+# Each variant "recipe[:mirror][:free]" (SP_VARIANTS, default "full narrow"; :free trains the grasp network
+# on the obstacle-free grasps alone, `--grasp-samples obstacle_free`) trains both networks for
+# SP_TRAIN_S seconds each and lands under /tmp/spv/<recipe>[_mirror][_free]/weights on the machine. Back under $OUT:
 # the reference-width params (over 15 MB a file is split: rejoin with `cat params.part.* > params.msgpack`) as
 # <variant>_<grasp|place>.msgpack, and sp_variants.tar.gz with every config.json, the narrow networks' params,
 # the evaluation reports and the logs. Example (twenty-sixth session: 300 s, then 100 s on the warm machine):
@@ -23,7 +24,8 @@ mkdir -p /tmp/spv "$OUT"
 for variant in ${SP_VARIANTS:-full narrow}; do
   recipe=${variant%%:*}
   name=$recipe extra=()
-  if [[ $variant == *:mirror ]]; then name=${recipe}_mirror extra=(--mirror-augment); fi
+  if [[ $variant == *:mirror* ]]; then name=${name}_mirror extra+=(--mirror-augment); fi
+  if [[ $variant == *:free* ]]; then name=${name}_free extra+=(--grasp-samples obstacle_free); fi
   workers=$(nproc)
   if [ "$budget" = 0 ]; then workers=1; fi  # one process and no budget left: no shard is started
   echo "== variant $name (data budget ${budget} s)"
