@@ -122,8 +122,7 @@ def test_pipeline_samples_are_consistent_and_resume(tmp_path, completer_dir):
     assert data["place_inputs"].shape == (n_place, TINY_COMPLETER.num_points_out, 3)
     assert not np.any(data["grasp_label"] & ~data["grasp_antipodal"])  # success needs antipodal
     assert not np.any(data["grasp_label"] & data["grasp_hits_own"])  # and a hand clear of its object
-    # the planner's hand test against the other objects' completions and the fixtures: stored, and it
-    # rejects some grasps the judge (the true shapes) accepts or not alike
+    # the planner's hand test against the other objects' completions and the fixtures: stored per grasp
     assert data["grasp_obstacle_free"].dtype == bool and len(data["grasp_obstacle_free"]) == n_grasp
     half = np.asarray(DEFAULT_GRIPPER.closing_half_extents)
     assert np.all(np.abs(data["grasp_inputs"]) <= half + 1e-5)
