@@ -34,7 +34,6 @@ from gpp.perception.success_data import (
     check_grasp_samples,
     generate_sp_datasets,
     load_sp_dataset,
-    select_grasp_samples,
 )
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_recipes import SPLITS, get_recipe
@@ -103,10 +102,8 @@ def main(args: Args) -> int:
     datasets = {}
     for split in ("train", "test1", "test2"):
         try:
-            datasets[split] = select_grasp_samples(
-                load_sp_dataset(args.data_dir / split, partial=True),
-                args.grasp_samples,
-                str(args.data_dir / split),
+            datasets[split] = load_sp_dataset(
+                args.data_dir / split, partial=True, grasp_samples=args.grasp_samples
             )
         except GppError as error:
             print(f"skipping {split}: {error}")

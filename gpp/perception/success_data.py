@@ -523,14 +523,16 @@ def generate_sp_dataset(
 
 
 def load_sp_dataset(
-    directory: str | Path, max_shards: int | None = None, partial: bool = False
+    directory: str | Path, max_shards: int | None = None, partial: bool = False, grasp_samples: str = "all"
 ) -> dict[str, np.ndarray]:
     """Concatenated shards of an SP dataset directory (allow_pickle=False); errors name the missing file.
     partial: skip missing shards (a generation stopped by its time budget). Optional fields that not every
-    shard holds (grasp_hits_own: shards written before it was stored) are left out."""
+    shard holds (grasp_hits_own: shards written before it was stored) are left out. grasp_samples: the
+    grasps kept (GRASP_SAMPLES, `select_grasp_samples`)."""
     from gpp.perception.data import read_shards
 
-    return read_shards(directory, max_shards, partial, what="SP dataset")
+    data = read_shards(directory, max_shards, partial, what="SP dataset")
+    return select_grasp_samples(data, grasp_samples, str(directory))
 
 
 # Which of a dataset's grasps the networks are trained, calibrated and scored on (ours): "all" of them, or

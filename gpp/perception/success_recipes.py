@@ -30,7 +30,6 @@ from gpp.perception.success_data import (
     check_grasp_samples,
     generate_sp_datasets,
     load_sp_dataset,
-    select_grasp_samples,
 )
 from gpp.perception.success_eval import evaluate
 from gpp.perception.success_training import calibrate, train_success
@@ -195,8 +194,8 @@ def run_sp_recipe(
     out_dir/eval/ (report.json, table.md, reliability PNGs). train_seconds: time budget of each network's
     training. Returns the report."""
     check_kinds(networks)
-    check_grasp_samples(recipe.grasp_samples)  # an unknown name fails here, before the data
-    # checked before the data: an unknown label fails here, not after an hour of generation
+    # checked before the data: an unknown name or label fails here, not after an hour of generation
+    check_grasp_samples(recipe.grasp_samples)
     grasp_model = dataclasses.replace(
         recipe.grasp_model, label=recipe.grasp_label, certainty_input=recipe.certainty_input
     )
@@ -207,9 +206,7 @@ def run_sp_recipe(
     generate_sp_datasets(jobs, workers, progress, recipe.data_budget_s)
     data_seconds = time.perf_counter() - start
     datasets = {
-        split: select_grasp_samples(
-            load_sp_dataset(data_dir / split, partial=True), recipe.grasp_samples, str(data_dir / split)
-        )
+        split: load_sp_dataset(data_dir / split, partial=True, grasp_samples=recipe.grasp_samples)
         for split in SPLITS
     }
     counts = {s: {k: int(len(d[f"{k}_label"])) for k in ("grasp", "place")} for s, d in datasets.items()}
@@ -308,8 +305,7 @@ def recalibrate_sp_set(
     from gpp.perception.success import WEIGHT_DIRS, default_sp_weights
 
     data_dir, out_dir = Path(data_dir), Path(out_dir)
-    check_grasp_samples(grasp_samples)
-    dataset = select_grasp_samples(load_sp_dataset(data_dir), grasp_samples, str(data_dir))
+    dataset = load_sp_dataset(data_dir, grasp_samples=grasp_samples)
     source = json.loads((data_dir / "dataset.json").read_text())
     if source.get("split") != "train":
         raise GppError(
