@@ -412,11 +412,22 @@ def _check_manifest(directory: Path, config: SPDataConfig) -> None:
     manifest = directory / "dataset.json"
     if manifest.exists():
         stored = json.loads(manifest.read_text())
-        if stored != _config_json(config):
-            diff = sorted(k for k in _config_json(config) if stored.get(k) != _config_json(config)[k])
+        wanted = _config_json(config)
+        diff = sorted(k for k in wanted if stored.get(k) != wanted[k])
+        if diff == ["num_shards"] and isinstance(stored.get("num_shards"), int):
+            # Growing a dataset (ours): a shard's samples depend on (seed, index) alone (`make_shard`), so the
+            # shards that exist are those a larger run makes, and the manifest takes the larger count.
+            # Fewer shards than stored is refused: loading would then miss the rest.
+            if config.num_shards < stored["num_shards"]:
+                raise GppError(
+                    f"{manifest} holds {stored['num_shards']} shards and {config.num_shards} were asked for: "
+                    "ask for at least as many to resume or grow it (load fewer with max_shards)"
+                )
+            manifest.write_text(json.dumps(wanted, indent=2) + "\n")
+        elif diff:
             raise GppError(
                 f"{manifest} was written with another config (differs in {', '.join(diff)}); "
-                "use a new directory or the same config to resume"
+                "use a new directory or the same config to resume (only num_shards may grow)"
             )
     else:
         load_perception_models(config)  # fail early, naming the missing weights

@@ -97,6 +97,21 @@ def test_hand_test_rejects_a_hand_around_an_obstacle_point():
     assert not np.asarray(_hands_clear(low[None], far, config)).any()
 
 
+def test_a_dataset_grows_by_its_shard_count_only(tmp_path):
+    from gpp.perception.success_data import _check_manifest, _config_json
+
+    stored = SPDataConfig(num_shards=4)
+    (tmp_path / "dataset.json").write_text(json.dumps(_config_json(stored)))
+    _check_manifest(tmp_path, SPDataConfig(num_shards=4))  # the same config resumes
+    _check_manifest(tmp_path, SPDataConfig(num_shards=9))  # more shards: the manifest takes the count
+    assert json.loads((tmp_path / "dataset.json").read_text()) == _config_json(SPDataConfig(num_shards=9))
+    with pytest.raises(GppError, match="holds 9 shards and 3 were asked for"):
+        _check_manifest(tmp_path, SPDataConfig(num_shards=3))
+    with pytest.raises(GppError, match="differs in grasps_per_object, num_shards"):
+        _check_manifest(tmp_path, SPDataConfig(num_shards=12, grasps_per_object=7))
+    assert json.loads((tmp_path / "dataset.json").read_text())["num_shards"] == 9
+
+
 def test_missing_perception_weights_fail_early(tmp_path):
     config = SPDataConfig(completer=str(tmp_path / "nowhere"), num_shards=1)
     with pytest.raises(GppError, match="config.json"):
