@@ -411,9 +411,12 @@ def _check_manifest(directory: Path, config: SPDataConfig) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     manifest = directory / "dataset.json"
     if manifest.exists():
-        stored = json.loads(manifest.read_text())
+        try:
+            stored = json.loads(manifest.read_text())
+        except (OSError, ValueError) as error:
+            raise GppError(f"cannot read {manifest}: {error}") from error
         wanted = _config_json(config)
-        diff = sorted(k for k in wanted if stored.get(k) != wanted[k])
+        diff = sorted(k for k in set(wanted) | set(stored) if stored.get(k) != wanted.get(k))
         if diff == ["num_shards"] and isinstance(stored.get("num_shards"), int):
             # Growing a dataset (ours): a shard's samples depend on (seed, index) alone (`make_shard`), so the
             # shards that exist are those a larger run makes, and the manifest takes the larger count.

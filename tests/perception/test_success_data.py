@@ -110,6 +110,12 @@ def test_a_dataset_grows_by_its_shard_count_only(tmp_path):
     with pytest.raises(GppError, match="differs in grasps_per_object, num_shards"):
         _check_manifest(tmp_path, SPDataConfig(num_shards=12, grasps_per_object=7))
     assert json.loads((tmp_path / "dataset.json").read_text())["num_shards"] == 9
+    (tmp_path / "dataset.json").write_text(json.dumps({**_config_json(stored), "extra": 1}))
+    with pytest.raises(GppError, match="differs in extra"):
+        _check_manifest(tmp_path, stored)
+    (tmp_path / "dataset.json").write_text("{not json")
+    with pytest.raises(GppError, match="cannot read"):
+        _check_manifest(tmp_path, stored)
 
 
 def test_missing_perception_weights_fail_early(tmp_path):
