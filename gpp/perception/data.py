@@ -304,17 +304,7 @@ def generate_dataset(
     deadline = None if time_budget_s is None else time.monotonic() + time_budget_s
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    manifest = directory / "dataset.json"
-    if manifest.exists():
-        stored = json.loads(manifest.read_text())
-        if stored != _config_json(config):
-            diff = sorted(k for k in stored if stored.get(k) != _config_json(config).get(k))
-            raise GppError(
-                f"{manifest} was written with another config (differs in {', '.join(diff)}); "
-                "use a new directory or the same config to resume"
-            )
-    else:
-        manifest.write_text(json.dumps(_config_json(config), indent=2) + "\n")
+    check_manifest(directory, _config_json(config))
     todo = [i for i in range(config.num_shards) if not _shard_path(directory, i).exists()]
     attempts_file = directory / "attempts.json"
     attempts = (
@@ -401,6 +391,39 @@ def load_dataset(
     partial: skip missing shards (a generation stopped by its time budget) instead of failing.
     """
     return read_shards(directory, max_shards, partial, what="perception dataset")
+
+
+def check_manifest(directory: Path, wanted: dict, before_create: Callable[[], None] | None = None) -> None:
+    """Shared manifest check of the sharded datasets: write `wanted` as directory/dataset.json when there is
+    none (after `before_create`, e.g. a check that fails early), resume when it matches, and refuse any
+    other stored config with a GppError naming the differing keys, except a larger num_shards.
+
+    Growing a dataset (ours): a shard's samples depend on its config's seed and its index alone
+    (`make_shard` here and in success_data), so the shards that exist are those a larger run makes, and the
+    manifest takes the larger count. Fewer shards than stored is refused: loading would then miss the rest."""
+    manifest = directory / "dataset.json"
+    if not manifest.exists():
+        if before_create is not None:
+            before_create()
+        manifest.write_text(json.dumps(wanted, indent=2) + "\n")
+        return
+    try:
+        stored = json.loads(manifest.read_text())
+    except (OSError, ValueError) as error:
+        raise GppError(f"cannot read {manifest}: {error}") from error
+    diff = sorted(k for k in set(wanted) | set(stored) if stored.get(k) != wanted.get(k))
+    if diff == ["num_shards"] and isinstance(stored.get("num_shards"), int):
+        if wanted["num_shards"] < stored["num_shards"]:
+            raise GppError(
+                f"{manifest} holds {stored['num_shards']} shards and {wanted['num_shards']} were asked for: "
+                "ask for at least as many to resume or grow it (load fewer with max_shards)"
+            )
+        manifest.write_text(json.dumps(wanted, indent=2) + "\n")
+    elif diff:
+        raise GppError(
+            f"{manifest} was written with another config (differs in {', '.join(diff)}); "
+            "use a new directory or the same config to resume (only num_shards may grow)"
+        )
 
 
 def read_shards(

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import json
 import multiprocessing
 import os
 import time
@@ -408,33 +407,11 @@ def _config_json(config: SPDataConfig) -> dict:
 
 
 def _check_manifest(directory: Path, config: SPDataConfig) -> None:
+    from gpp.perception.data import check_manifest
+
     directory.mkdir(parents=True, exist_ok=True)
-    manifest = directory / "dataset.json"
-    if manifest.exists():
-        try:
-            stored = json.loads(manifest.read_text())
-        except (OSError, ValueError) as error:
-            raise GppError(f"cannot read {manifest}: {error}") from error
-        wanted = _config_json(config)
-        diff = sorted(k for k in set(wanted) | set(stored) if stored.get(k) != wanted.get(k))
-        if diff == ["num_shards"] and isinstance(stored.get("num_shards"), int):
-            # Growing a dataset (ours): a shard's samples depend on (seed, index) alone (`make_shard`), so the
-            # shards that exist are those a larger run makes, and the manifest takes the larger count.
-            # Fewer shards than stored is refused: loading would then miss the rest.
-            if config.num_shards < stored["num_shards"]:
-                raise GppError(
-                    f"{manifest} holds {stored['num_shards']} shards and {config.num_shards} were asked for: "
-                    "ask for at least as many to resume or grow it (load fewer with max_shards)"
-                )
-            manifest.write_text(json.dumps(wanted, indent=2) + "\n")
-        elif diff:
-            raise GppError(
-                f"{manifest} was written with another config (differs in {', '.join(diff)}); "
-                "use a new directory or the same config to resume (only num_shards may grow)"
-            )
-    else:
-        load_perception_models(config)  # fail early, naming the missing weights
-        manifest.write_text(json.dumps(_config_json(config), indent=2) + "\n")
+    # a new directory loads the perception weights first: a missing file fails here, naming it
+    check_manifest(directory, _config_json(config), before_create=lambda: load_perception_models(config))
 
 
 def generate_sp_datasets(
