@@ -54,9 +54,9 @@ class Args:
     """Candidates per object for the table of which check rejects the sampler's candidates (0: skip)."""
     sp: str = "shipped"
     """Predictors of the sp cost: shipped (the trained networks under assets/weights, as `gpp eval --cost
-    sp` uses), narrow or narrow_hm (those shipped weight sets, `gpp eval --sp-weights narrow`), a folder of
-    one's own (as `gpp eval --sp-weights DIR`) or standin (cheap sigmoid stand-ins, the benchmark's sp
-    before the networks shipped)."""
+    sp` uses), narrow, narrow_hm or narrow_free (those shipped weight sets, `gpp eval --sp-weights
+    narrow`), a folder of one's own (as `gpp eval --sp-weights DIR`) or standin (cheap sigmoid stand-ins,
+    the benchmark's sp before the networks shipped)."""
     sp_dtype: str = "auto"
     """Compute dtype of the shipped SP networks: auto (what `gpp eval` uses: bfloat16 on a CPU with
     bfloat16 units, else float32), float32 or bfloat16 (float32 accumulation)."""

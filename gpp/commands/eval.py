@@ -61,7 +61,8 @@ class Args:
     sp_weights: str = "default"
     """The sp cost's networks: a shipped weight set, default (the reference widths), narrow (ours: a PCN
     encoder at a quarter of the widths, 16x fewer operations per grasp point; the fast choice on a CPU) or
-    narrow_hm (the narrow widths trained on the height-map segmenter's perception), or a
+    narrow_hm (the narrow widths trained on the height-map segmenter's perception), narrow_free (the narrow
+    widths trained on the shipped perception, the grasp network on the planner's obstacle-free grasps), or a
     folder of one's own as train/sp_train.py writes it (OUT/weights: sp_grasp/ and/or sp_place/; a network it
     lacks is the shipped default's)."""
     segmenter_weights: str = "default"

@@ -51,8 +51,8 @@ class Args:
     packing_box: bool = False
     """The packing task's box is in the scene (collision checks include it)."""
     sp_weights: str = "default"
-    """The sp cost's networks: a shipped weight set (default, narrow, narrow_hm) or a folder of one's own
-    (as `gpp eval --sp-weights`)."""
+    """The sp cost's networks: a shipped weight set (default, narrow, narrow_hm, narrow_free) or a folder of
+    one's own (as `gpp eval --sp-weights`)."""
     sp_dtype: str = "auto"
     """Compute dtype of the sp cost's networks: auto (bfloat16 on a CPU with bfloat16 units, else float32),
     float32 or bfloat16."""

@@ -96,7 +96,8 @@ class EpisodeConfig:
     sp_dtype: str = "auto"
     # the "sp" cost's networks: a shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the
     # reference widths; "narrow", ours: 16x fewer operations per grasp point; "narrow_hm", the same widths
-    # trained on the height-map segmenter's perception) or a folder of one's own
+    # trained on the height-map segmenter's perception; "narrow_free", the same widths trained on the shipped
+    # perception, its grasp network on the planner's obstacle-free grasps) or a folder of one's own
     # (`sp_weight_paths`: sp_grasp/ and/or sp_place/ checkpoints; a network it lacks is the shipped one's).
     # Keyed by the networks' digests (sp_networks); a folder's path is not part of the key
     sp_weights: str = "default"

@@ -357,8 +357,11 @@ def load_success(path: str | Path, expected_kind: str | None = None) -> SuccessP
 # fast choice for the sp cost on a CPU; trained on the DGCNN segmenter's perception, twelfth session) and
 # "narrow_hm" (the narrow recipe trained on the 2-core CPU on the shipped height-map segmenter's perception,
 # twenty-second session: the first set whose place network beats the paper's precision at 0.95 on test1,
-# docs/success_prediction.md). A set is assets/weights/sp_<kind>/<name>/.
-SP_WEIGHT_SETS = ("default", "narrow", "narrow_hm")
+# docs/success_prediction.md) and "narrow_free" (the narrow recipe trained from a random start on the 2-core
+# CPU on the SP data of the shipped perception, thirty-fourth session: the grasp network on the grasps the
+# planner's hand test lets through, `--grasp-samples obstacle_free`; the first set whose place network beats
+# every paper number). A set is assets/weights/sp_<kind>/<name>/.
+SP_WEIGHT_SETS = ("default", "narrow", "narrow_hm", "narrow_free")
 
 
 def default_sp_weights(kind: str, task: str = "packing", weights: str = "default") -> Path:

@@ -182,9 +182,9 @@ class _ReferenceSP:
 
 def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | None:
     """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (the default
-    weight set), "narrow" / "narrow_hm" -> those shipped sets, a folder of one's own (as `gpp eval
-    --sp-weights DIR`: `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype (GppError
-    naming the missing file); "standin" -> None (`standin_sp`)."""
+    weight set), "narrow" / "narrow_hm" / "narrow_free" -> those shipped sets, a folder of one's own (as `gpp
+    eval --sp-weights DIR`: `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype
+    (GppError naming the missing file); "standin" -> None (`standin_sp`)."""
     from gpp.perception.success import SP_WEIGHT_SETS, sp_models
 
     # "shipped" names the default set; the other shipped sets go by their own names

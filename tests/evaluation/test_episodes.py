@@ -147,6 +147,7 @@ def test_results_key_names_the_sp_networks_by_their_digests(tmp_path, monkeypatc
     default = ep.EpisodeConfig(cost="sp").results_config(0)["sp_networks"]
     narrow = ep.EpisodeConfig(cost="sp", sp_weights="narrow").results_config(0)["sp_networks"]
     hm = ep.EpisodeConfig(cost="sp", sp_weights="narrow_hm").results_config(0)["sp_networks"]
+    free = ep.EpisodeConfig(cost="sp", sp_weights="narrow_free").results_config(0)["sp_networks"]
     for kind in ("grasp", "place"):
         assert default[kind] == weights_digest(success.default_sp_weights(kind))
         narrow_path = success.default_sp_weights(kind, weights="narrow")
@@ -154,6 +155,8 @@ def test_results_key_names_the_sp_networks_by_their_digests(tmp_path, monkeypatc
         # same widths, other training data: its own configuration
         assert hm[kind] == weights_digest(success.default_sp_weights(kind, weights="narrow_hm"))
         assert hm[kind] not in (default[kind], narrow[kind])
+        assert free[kind] == weights_digest(success.default_sp_weights(kind, weights="narrow_free"))
+        assert free[kind] not in (default[kind], narrow[kind], hm[kind])
     # a shipped set whose temperature is refitted under the same name is another configuration
     for kind in ("grasp", "place"):
         shutil.copytree(success.default_sp_weights(kind), tmp_path / f"sp_{kind}" / "default")
@@ -191,7 +194,8 @@ def test_sp_weights_may_be_a_folder_of_ones_own(tmp_path):
     assert models.grasp_params.config == config
     (tmp_path / "empty").mkdir()
     for name in (str(tmp_path / "empty"), str(tmp_path / "nowhere")):
-        with pytest.raises(GppError, match="valid SP weight sets: default, narrow, narrow_hm, or a folder"):
+        valid = "valid SP weight sets: default, narrow, narrow_hm, narrow_free, or a folder"
+        with pytest.raises(GppError, match=valid):
             ep.EpisodeConfig(cost="sp", sp_weights=name)
 
 

@@ -50,7 +50,7 @@ def test_sp_benchmark_plans_alike_with_both_scorers(shipped_sp):
 
 
 def test_sp_models_are_named_and_missing_weights_explained(tmp_path, monkeypatch):
-    with pytest.raises(GppError, match="narrow, narrow_hm, shipped, standin"):
+    with pytest.raises(GppError, match="narrow, narrow_free, narrow_hm, shipped, standin"):
         sp_for_benchmark("trained")
     assert sp_for_benchmark("standin") is None
     import gpp.perception.success as success
