@@ -69,9 +69,9 @@ def test_sp_cost_ranks_antipodal_grasp_above_non_antipodal(weights):
 
     Until the thirty-fourth session this compared the 5 cm face grasp with the corner grasp at one pose
     (the first sampling, 1 cm under the top). Probes around it showed that single comparison to be fragile for
-    every set (the default set's grasp network put the face grasp first at 8 of the 12 poses): a corner
-    grasp is rare among the sampler's grasps that the networks learn from, and next to the top edge the 5 cm
-    face grasp reads few points."""
+    every set (the default set's grasp network put the 5 cm face grasp above the corner grasp at 8 of the 12
+    poses; corner grasps are rare among the sampler's grasps that the networks learn from), and the
+    thirty-fourth session's narrow_free grasp network failed it while ranking a face grasp first at all 12."""
     assert _shipped(weights), (
         f"the {weights!r} SP weight set is missing under assets/weights/sp_grasp, sp_place"
     )
