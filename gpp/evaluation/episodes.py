@@ -94,10 +94,8 @@ class EpisodeConfig:
     # (since the twenty-eighth session): bfloat16 on a CPU with bfloat16 units, else float32,
     # `resolve_compute_dtype`). Keyed by the dtype it resolves to, and only for the sp cost
     sp_dtype: str = "auto"
-    # the "sp" cost's networks: a shipped weight set (gpp.perception.success.SP_WEIGHT_SETS: "default", the
-    # reference widths; "narrow", ours: 16x fewer operations per grasp point; "narrow_hm", the same widths
-    # trained on the height-map segmenter's perception; "narrow_free", the same widths trained on the shipped
-    # perception, its grasp network on the planner's obstacle-free grasps) or a folder of one's own
+    # the "sp" cost's networks: a shipped weight set (gpp.perception.success.SP_WEIGHT_SETS, described there:
+    # "default", the reference widths, and narrow sets of ours) or a folder of one's own
     # (`sp_weight_paths`: sp_grasp/ and/or sp_place/ checkpoints; a network it lacks is the shipped one's).
     # Keyed by the networks' digests (sp_networks); a folder's path is not part of the key
     sp_weights: str = "default"

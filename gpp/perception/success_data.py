@@ -27,6 +27,7 @@ from gpp.errors import GppError, unknown_name
 from gpp.geometry.antipodal import closing_region_input
 from gpp.geometry.grasps import GraspSamplerConfig
 from gpp.geometry.gripper import DEFAULT_GRIPPER
+from gpp.perception.data import check_manifest
 from gpp.perception.success import GRASP_POINTS, place_encoding
 from gpp.robot.collision import CollisionConfig, closing_region_empty, hand_collision_free, make_obstacles
 
@@ -407,8 +408,6 @@ def _config_json(config: SPDataConfig) -> dict:
 
 
 def _check_manifest(directory: Path, config: SPDataConfig) -> None:
-    from gpp.perception.data import check_manifest
-
     directory.mkdir(parents=True, exist_ok=True)
     # a new directory loads the perception weights first: a missing file fails here, naming it
     check_manifest(directory, _config_json(config), before_create=lambda: load_perception_models(config))

@@ -182,7 +182,7 @@ class _ReferenceSP:
 
 def sp_for_benchmark(name: str, compute_dtype: str = "float32") -> SPModels | None:
     """The predictors of the "sp" row: "shipped" -> the trained networks under assets/weights (the default
-    weight set), "narrow" / "narrow_hm" / "narrow_free" -> those shipped sets, a folder of one's own (as `gpp
+    weight set), another name of SP_WEIGHT_SETS -> that shipped set, a folder of one's own (as `gpp
     eval --sp-weights DIR`: `gpp.perception.success.sp_weight_paths`), all computing in compute_dtype
     (GppError naming the missing file); "standin" -> None (`standin_sp`)."""
     from gpp.perception.success import SP_WEIGHT_SETS, sp_models

@@ -144,19 +144,17 @@ def test_results_key_names_the_sp_networks_by_their_digests(tmp_path, monkeypatc
     from gpp.perception.checkpoint import weights_digest
 
     assert "sp_networks" not in ep.EpisodeConfig(cost="gq").results_config(0)
-    default = ep.EpisodeConfig(cost="sp").results_config(0)["sp_networks"]
-    narrow = ep.EpisodeConfig(cost="sp", sp_weights="narrow").results_config(0)["sp_networks"]
-    hm = ep.EpisodeConfig(cost="sp", sp_weights="narrow_hm").results_config(0)["sp_networks"]
-    free = ep.EpisodeConfig(cost="sp", sp_weights="narrow_free").results_config(0)["sp_networks"]
+    networks = {
+        weights: ep.EpisodeConfig(cost="sp", sp_weights=weights).results_config(0)["sp_networks"]
+        for weights in success.SP_WEIGHT_SETS
+    }
     for kind in ("grasp", "place"):
-        assert default[kind] == weights_digest(success.default_sp_weights(kind))
-        narrow_path = success.default_sp_weights(kind, weights="narrow")
-        assert narrow[kind] == weights_digest(narrow_path) != default[kind]
-        # same widths, other training data: its own configuration
-        assert hm[kind] == weights_digest(success.default_sp_weights(kind, weights="narrow_hm"))
-        assert hm[kind] not in (default[kind], narrow[kind])
-        assert free[kind] == weights_digest(success.default_sp_weights(kind, weights="narrow_free"))
-        assert free[kind] not in (default[kind], narrow[kind], hm[kind])
+        for weights, digests in networks.items():
+            assert digests[kind] == weights_digest(success.default_sp_weights(kind, weights=weights))
+        # each set (the narrow ones: same widths, other training data) is its own configuration
+        assert len({digests[kind] for digests in networks.values()}) == len(networks)
+    default = ep.EpisodeConfig(cost="sp").results_config(0)["sp_networks"]
+    assert default == networks["default"]
     # a shipped set whose temperature is refitted under the same name is another configuration
     for kind in ("grasp", "place"):
         shutil.copytree(success.default_sp_weights(kind), tmp_path / f"sp_{kind}" / "default")
